@@ -1,0 +1,86 @@
+"""Typed messages passed between the stages of the stack.
+
+Every field names its unit and frame. Frames are the thesis's: world ENU (x east,
+y north, z up, gravity -g along z) and body FLU (x forward, y left, z up). Euler
+angles are the thesis's, R_world_body = Rx(phi) Ry(theta) Rz(psi); see docs/frames.md.
+Times inside computations are float seconds; ``time_usec`` stamps are integers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class FlatSample:
+    """What a trajectory returns for one time: the flat outputs and their derivatives."""
+
+    t: float
+    """time [s] since the trajectory's start"""
+    pos: np.ndarray
+    """position [m], world ENU, (3,)"""
+    vel: np.ndarray
+    """velocity [m/s], world ENU, (3,)"""
+    acc: np.ndarray
+    """acceleration [m/s^2], world ENU, (3,)"""
+    jerk: np.ndarray
+    """jerk [m/s^3], world ENU, (3,)"""
+    snap: np.ndarray
+    """snap [m/s^4], world ENU, (3,)"""
+    yaw: float
+    """thesis yaw psi [rad] (about world z, from east)"""
+    yaw_rate: float
+    """d psi / dt [rad/s]"""
+    yaw_acc: float
+    """d^2 psi / dt^2 [rad/s^2]"""
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A flat sample with everything the flatness map derives from it (eq. 3.10, corrected)."""
+
+    sample: FlatSample
+    euler: np.ndarray
+    """thesis Euler angles (phi, theta, psi) [rad], (3,)"""
+    euler_rate: np.ndarray
+    """their time derivative [rad/s], (3,)"""
+    euler_acc: np.ndarray
+    """their second time derivative [rad/s^2], (3,)"""
+    body_rate: np.ndarray
+    """angular velocity Omega [rad/s], body FLU, (3,)"""
+    body_acc: np.ndarray
+    """d Omega / dt [rad/s^2], body FLU, (3,)"""
+    thrust: float
+    """collective thrust F [N] along body z"""
+    thrust_rate: float
+    """dF/dt [N/s]"""
+    thrust_acc: float
+    """d^2F/dt^2 [N/s^2]"""
+    torque: np.ndarray
+    """body torque tau [N m], body FLU, (3,), exact (gyroscopic term included)"""
+    rotor_speed_sq: np.ndarray
+    """omega_i^2 [rad^2/s^2] from the unconstrained inverse mixer (2.18), (4,); may be negative"""
+    rotor_speed: np.ndarray
+    """omega_i [rad/s] = sqrt(max(omega_i^2, 0)), (4,)"""
+
+
+@dataclass(frozen=True)
+class SensorData:
+    """One sensor sample as the plant reports it (measured, with noise and bias)."""
+
+    time_usec: int
+    """sample time [us] since the simulation's start"""
+    gyro: np.ndarray
+    """IMU angular rate [rad/s], body FLU, (3,)"""
+    accel: np.ndarray
+    """IMU specific force [m/s^2], body FLU, (3,) (reads +g along body z at rest)"""
+    pos: np.ndarray
+    """measured position [m], world ENU, (3,)"""
+    vel: np.ndarray
+    """measured velocity [m/s], world ENU, (3,)"""
+    quat: np.ndarray
+    """measured attitude, unit quaternion (w, x, y, z) of R_world_body (ENU <- FLU)"""
+    body_rate: np.ndarray
+    """measured angular velocity [rad/s], body FLU, (3,) (the pose/twist system's, not the IMU's)"""

@@ -1,0 +1,122 @@
+import json
+import math
+
+import pytest
+
+from flightstack import cli
+from flightstack.params import ParamError, VehicleParams, load_vehicle_params, to_toml
+
+
+def test_thesis_values_and_derived_limits():
+    p = VehicleParams()
+    # ERRATA 5: omega_max = 296.2 rad/s, f_max = 2.614 N, 10.46 N in all, weight 4.591 N, hover 196.2 rad/s
+    assert p.omega_max_rad_s == pytest.approx(296.2, abs=0.05)
+    assert p.f_max_n == pytest.approx(2.614, abs=5e-4)
+    assert 4 * p.f_max_n == pytest.approx(10.46, abs=5e-3)
+    assert p.weight_n == pytest.approx(4.591, abs=5e-4)
+    assert p.omega_hover_rad_s == pytest.approx(196.2, abs=0.1)
+    assert p.thrust_to_weight == pytest.approx(2.28, abs=5e-3)
+    # computed from the constants, not typed in
+    assert p.omega_max_rad_s == math.sqrt(p.motor_torque_max_nm / p.drag_coeff_nm_s2)
+    assert 4 * p.thrust_coeff_n_s2 * p.omega_hover_rad_s**2 == pytest.approx(p.weight_n, rel=1e-12)
+    assert p.thrust_coeff_n_s2 * p.omega_max_rad_s**2 == pytest.approx(p.f_max_n, rel=1e-12)
+
+
+def test_derived_limits_follow_the_constants():
+    p = VehicleParams(motor_torque_max_nm=0.2)
+    assert p.omega_max_rad_s == pytest.approx(math.sqrt(2) * VehicleParams().omega_max_rad_s)
+
+
+def test_toml_round_trip(tmp_path):
+    p = VehicleParams(mass_kg=0.5, esc_gain_1_s=0.0)
+    f = tmp_path / "v.toml"
+    f.write_text(to_toml(p))
+    assert load_vehicle_params(f) == p
+
+
+def _file_with(tmp_path, **changes):
+    text = to_toml(VehicleParams())
+    lines = []
+    for line in text.splitlines():
+        key = line.split(" = ")[0]
+        if key in changes:
+            if changes[key] is None:
+                continue
+            line = f"{key} = {changes[key]}"
+        lines.append(line)
+    f = tmp_path / "bad.toml"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+@pytest.mark.parametrize(
+    "field, value, reason",
+    [
+        ("mass_kg", None, "missing"),
+        ("mass_kg", "-0.4", "negative"),
+        ("arm_length_m", "0.0", "positive"),
+        ("thrust_coeff_n_s2", "nan", "finite"),
+        ("inertia_zz_kg_m2", "inf", "finite"),
+        ("drag_coeff_nm_s2", '"small"', "number"),
+        ("gravity_m_s2", "true", "number"),
+        ("esc_gain_1_s", "-1", "negative"),
+    ],
+)
+def test_bad_field_is_refused_with_field_and_file_named(tmp_path, field, value, reason):
+    f = _file_with(tmp_path, **{field: value})
+    with pytest.raises(ParamError) as info:
+        load_vehicle_params(f)
+    msg = str(info.value)
+    assert field in msg and str(f) in msg and reason in msg
+    assert info.value.field == field and info.value.path == str(f)
+
+
+def test_unknown_field_is_refused(tmp_path):
+    f = tmp_path / "v.toml"
+    f.write_text(to_toml(VehicleParams()) + "propeller_colour = 3\n")
+    with pytest.raises(ParamError, match="propeller_colour.*unknown"):
+        load_vehicle_params(f)
+
+
+@pytest.mark.parametrize(
+    "text, fragment", [("[vehicle\nmass_kg = 1", "not valid TOML"), ("[other]\nx = 1\n", "unknown table"), ("", "no [vehicle]")]
+)
+def test_malformed_files_are_refused(tmp_path, text, fragment):
+    f = tmp_path / "v.toml"
+    f.write_text(text)
+    with pytest.raises(ParamError, match=fragment.replace("[", r"\[")):
+        load_vehicle_params(f)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ParamError, match="file not found"):
+        load_vehicle_params(tmp_path / "nope.toml")
+
+
+def test_zero_allowed_only_where_documented():
+    assert VehicleParams(esc_gain_1_s=0.0).esc_gain_1_s == 0.0
+    with pytest.raises(ParamError, match="mass_kg"):
+        VehicleParams(mass_kg=0.0)
+
+
+def test_cli_params_json(capsys):
+    assert cli.main(["params", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("omega_max_rad_s", "f_max_n", "omega_hover_rad_s", "thrust_to_weight", "mass_kg"):
+        assert key in out
+    assert out["omega_max_rad_s"] == pytest.approx(VehicleParams().omega_max_rad_s)
+
+
+def test_cli_params_table_and_config(tmp_path, capsys):
+    f = tmp_path / "v.toml"
+    f.write_text(to_toml(VehicleParams(mass_kg=0.6)))
+    assert cli.main(["params", "--config", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert "0.6" in out and "omega_hover_rad_s" in out
+
+
+def test_cli_params_bad_config_exits_nonzero_with_field(tmp_path, capsys):
+    f = _file_with(tmp_path, mass_kg="-1")
+    assert cli.main(["params", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "mass_kg" in err and str(f) in err
