@@ -1,0 +1,1 @@
+"""Pure math of the vehicle: attitude convention, frames, mixer, flatness map, inverse dynamics."""

@@ -1,0 +1,172 @@
+"""The thesis's attitude convention and the maps between attitude representations.
+
+Rotation: ``R_world_body = Rx(phi) @ Ry(theta) @ Rz(psi)`` (eq. 1.3), world ENU, body FLU.
+Its third column is ``[sin th, -sin ph cos th, cos ph cos th]`` (eq. 1.5), so yaw does
+not enter the translational dynamics.
+
+Rate map: the body angular velocity is ``Omega = W(theta, psi) @ eta_dot`` with::
+
+    W = [[ cos psi cos th,  sin psi, 0],
+         [-sin psi cos th,  cos psi, 0],
+         [ sin th,          0,       1]]
+
+(ERRATA 2: the thesis's eq. 1.4 is the map of the Z-Y-X sequence.) Derivation: for
+R = Rx Ry Rz, R^T dR/dt = Rz^T Ry^T [phi_dot e_x]x Ry Rz + Rz^T [th_dot e_y]x Rz +
+[psi_dot e_z]x, hence Omega = Rz^T Ry^T e_x phi_dot + Rz^T e_y th_dot + e_z psi_dot.
+W is singular where cos(theta) = 0.
+
+Quaternions are (w, x, y, z), Hamilton convention, ``q`` rotating body vectors into
+the world: ``v_world = R(q) @ v_body``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SINGULAR_COS_THETA = 1e-9
+"""|cos theta| below this is treated as the rate map's singularity."""
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix: skew(a) @ b == cross(a, b)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_from_euler(euler: np.ndarray) -> np.ndarray:
+    """R_world_body = Rx(phi) Ry(theta) Rz(psi) for euler = (phi, theta, psi) [rad]."""
+    phi, theta, psi = euler
+    return rot_x(phi) @ rot_y(theta) @ rot_z(psi)
+
+
+def euler_from_rotation(R: np.ndarray) -> np.ndarray:
+    """(phi, theta, psi) with theta in [-pi/2, pi/2], inverse of :func:`rotation_from_euler`.
+
+    From R[0,2] = sin th, R[1,2] = -sin ph cos th, R[2,2] = cos ph cos th,
+    R[0,0] = cos th cos psi, R[0,1] = -cos th sin psi.
+    """
+    theta = math.asin(max(-1.0, min(1.0, R[0, 2])))
+    phi = math.atan2(-R[1, 2], R[2, 2])
+    psi = math.atan2(-R[0, 1], R[0, 0])
+    return np.array([phi, theta, psi])
+
+
+def euler_rate_matrix(theta: float, psi: float) -> np.ndarray:
+    """W(theta, psi): Omega_body = W @ eta_dot (ERRATA 2)."""
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([[cp * ct, sp, 0.0], [-sp * ct, cp, 0.0], [st, 0.0, 1.0]])
+
+
+def euler_rate_matrix_dot(theta: float, psi: float, theta_dot: float, psi_dot: float) -> np.ndarray:
+    """dW/dt along (theta_dot, psi_dot)."""
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [-sp * psi_dot * ct - cp * st * theta_dot, cp * psi_dot, 0.0],
+            [-cp * psi_dot * ct + sp * st * theta_dot, -sp * psi_dot, 0.0],
+            [ct * theta_dot, 0.0, 0.0],
+        ]
+    )
+
+
+def body_rate_from_euler_rate(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
+    """Omega = W(theta, psi) eta_dot [rad/s], body FLU."""
+    return euler_rate_matrix(euler[1], euler[2]) @ euler_rate
+
+
+def euler_rate_from_body_rate(euler: np.ndarray, body_rate: np.ndarray) -> np.ndarray:
+    """eta_dot = W^-1 Omega, closed form; raises ValueError at the singularity cos(theta) = 0.
+
+    W^-1 = [[cos psi / cos th, -sin psi / cos th, 0],
+            [sin psi,           cos psi,          0],
+            [-cos psi tan th,   sin psi tan th,   1]]
+    """
+    theta, psi = euler[1], euler[2]
+    ct = math.cos(theta)
+    if abs(ct) < SINGULAR_COS_THETA:
+        raise ValueError(f"Euler rate map singular at theta = {theta:.6f} rad (cos theta = {ct:.2e})")
+    cp, sp, tt = math.cos(psi), math.sin(psi), math.tan(theta)
+    wx, wy, wz = body_rate
+    return np.array(
+        [(cp * wx - sp * wy) / ct, sp * wx + cp * wy, -cp * tt * wx + sp * tt * wy + wz]
+    )
+
+
+def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product p * q, (w, x, y, z)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return np.array(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ]
+    )
+
+
+def rotation_from_quat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z); q is normalized first."""
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quat_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's method)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    diag = (tr, R[0, 0], R[1, 1], R[2, 2])
+    i = int(np.argmax(diag))
+    if i == 0:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        q = [w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)]
+    elif i == 1:
+        x = 0.5 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / (4 * x), x, (R[0, 1] + R[1, 0]) / (4 * x), (R[0, 2] + R[2, 0]) / (4 * x)]
+    elif i == 2:
+        y = 0.5 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / (4 * y), (R[0, 1] + R[1, 0]) / (4 * y), y, (R[1, 2] + R[2, 1]) / (4 * y)]
+    else:
+        z = 0.5 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
+        q = [(R[1, 0] - R[0, 1]) / (4 * z), (R[0, 2] + R[2, 0]) / (4 * z), (R[1, 2] + R[2, 1]) / (4 * z), z]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
+def quat_from_euler(euler: np.ndarray) -> np.ndarray:
+    """Quaternion of Rx(phi) Ry(theta) Rz(psi): q = qx(phi) * qy(theta) * qz(psi)."""
+    phi, theta, psi = euler
+    qx = np.array([math.cos(phi / 2), math.sin(phi / 2), 0.0, 0.0])
+    qy = np.array([math.cos(theta / 2), 0.0, math.sin(theta / 2), 0.0])
+    qz = np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
+    q = quat_multiply(quat_multiply(qx, qy), qz)
+    return -q if q[0] < 0 else q
+
+
+def euler_from_quat(q: np.ndarray) -> np.ndarray:
+    return euler_from_rotation(rotation_from_quat(q))

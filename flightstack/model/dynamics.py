@@ -1,0 +1,47 @@
+"""Rotational dynamics in the thesis's Euler angles, exact (ERRATA 3).
+
+With Omega = W(theta, psi) eta_dot, Euler's equation J Omega_dot + Omega x (J Omega) = tau
+gives the exact form of eq. 1.2::
+
+    tau = J (W eta_ddot + W_dot eta_dot) + Omega x (J Omega)
+
+The thesis keeps only J W eta_ddot + J W_dot eta_dot and drops the gyroscopic term.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flightstack.model.attitude import euler_rate_from_body_rate, euler_rate_matrix, euler_rate_matrix_dot
+
+
+def gyroscopic(inertia: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Omega x (J Omega) [N m] (written out: numpy's cross costs ~10 us on 3-vectors)."""
+    h = inertia @ omega
+    return np.array(
+        [omega[1] * h[2] - omega[2] * h[1], omega[2] * h[0] - omega[0] * h[2], omega[0] * h[1] - omega[1] * h[0]]
+    )
+
+
+def torque_from_euler(
+    inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, euler_acc: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse dynamics: (tau [N m], Omega [rad/s], Omega_dot [rad/s^2]), all body FLU."""
+    theta, psi = euler[1], euler[2]
+    W = euler_rate_matrix(theta, psi)
+    W_dot = euler_rate_matrix_dot(theta, psi, euler_rate[1], euler_rate[2])
+    omega = W @ euler_rate
+    omega_dot = W @ euler_acc + W_dot @ euler_rate
+    tau = inertia @ omega_dot + gyroscopic(inertia, omega)
+    return tau, omega, omega_dot
+
+
+def euler_acc_from_torque(
+    inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, torque: np.ndarray
+) -> np.ndarray:
+    """Forward dynamics: eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot)."""
+    theta, psi = euler[1], euler[2]
+    W_dot = euler_rate_matrix_dot(theta, psi, euler_rate[1], euler_rate[2])
+    omega = euler_rate_matrix(theta, psi) @ euler_rate
+    omega_dot = np.linalg.solve(inertia, torque - gyroscopic(inertia, omega))
+    return euler_rate_from_body_rate(euler, omega_dot - W_dot @ euler_rate)

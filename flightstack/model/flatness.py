@@ -1,0 +1,103 @@
+"""Differential flatness: from a flat sample to attitude, thrust, torque and rotor speeds.
+
+Corrected eq. 3.10 (ERRATA 7), derived from eq. 1.5. With the thrust acceleration
+a = acc + g e_z (world ENU) the body z axis is a / |a| = [sin th, -sin ph cos th,
+cos ph cos th], so, for theta in [-pi/2, pi/2]::
+
+    phi   = atan2(-a_y, a_z)
+    theta = atan2(a_x, rho),  rho = sqrt(a_y^2 + a_z^2)
+    F     = m |a|
+
+which equals phi = atan(-y_dd / (z_dd + g)), theta = atan(x_dd cos phi / (z_dd + g)),
+F = m (z_dd + g) / (cos th cos ph) wherever z_dd + g > 0. With a_dot = jerk and
+a_ddot = snap, every derivative below is the quotient rule applied to atan2(N, D):
+
+    d/dt atan2(N, D)     = (N' D - N D') / S,                         S = N^2 + D^2
+    d2/dt2 atan2(N, D)   = (N'' D - N D'') / S - (N' D - N D') 2 (N N' + D D') / S^2
+
+Yaw and its derivatives come from the sample. Then Omega = W eta_dot,
+Omega_dot = W eta_ddot + W_dot eta_dot, tau exact (see model/dynamics.py) and the
+rotor speeds from the inverse mixer (eq. 2.18). No numerical differentiation.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+
+from flightstack.messages import FlatSample, Reference
+from flightstack.model.dynamics import torque_from_euler
+from flightstack.model.mixer import Mixer
+from flightstack.params import VehicleParams
+
+MIN_THRUST_ACC = 1e-6
+"""|(a_y, a_z)| [m/s^2] below this (free fall, or thrust horizontal): attitude singular."""
+
+
+def _atan2_derivatives(N: float, Nd: float, Ndd: float, D: float, Dd: float, Ddd: float) -> tuple[float, float, float]:
+    S = N * N + D * D
+    num = Nd * D - N * Dd
+    rate = num / S
+    acc = (Ndd * D - N * Ddd) / S - num * 2.0 * (N * Nd + D * Dd) / (S * S)
+    return math.atan2(N, D), rate, acc
+
+
+def _dot(u, v) -> float:
+    return sum(map(operator.mul, u, v))
+
+
+def _norm_derivatives(a, ad, add) -> tuple[float, float, float]:
+    """|a| and its first two time derivatives, for sequences of floats of equal length."""
+    n = math.sqrt(_dot(a, a))
+    if n < MIN_THRUST_ACC:
+        return n, 0.0, 0.0
+    nd = _dot(a, ad) / n
+    ndd = (_dot(ad, ad) + _dot(a, add)) / n - nd * nd / n
+    return n, nd, ndd
+
+
+class FlatnessMap:
+    """Maps flat samples to full references for one vehicle (its model, not the truth)."""
+
+    def __init__(self, params: VehicleParams, mixer: Mixer | None = None):
+        self.params = params
+        self.mixer = mixer if mixer is not None else Mixer(params)
+        self.inertia = params.inertia_kg_m2
+
+    def reference(self, sample: FlatSample) -> Reference:
+        g, m = self.params.gravity_m_s2, self.params.mass_kg
+        a = (float(sample.acc[0]), float(sample.acc[1]), float(sample.acc[2]) + g)
+        ad = tuple(float(v) for v in sample.jerk)
+        add = tuple(float(v) for v in sample.snap)
+        n, nd, ndd = _norm_derivatives(a, ad, add)
+        # rho = |(a_y, a_z)| and its derivatives, for theta = atan2(a_x, rho)
+        rho, rho_d, rho_dd = _norm_derivatives(a[1:], ad[1:], add[1:])
+        if rho < MIN_THRUST_ACC:
+            raise ValueError(
+                f"thrust vanishes or lies horizontal at t = {sample.t:.6f} s: the Euler angles are singular"
+            )
+        phi, phi_d, phi_dd = _atan2_derivatives(-a[1], -ad[1], -add[1], a[2], ad[2], add[2])
+        theta, theta_d, theta_dd = _atan2_derivatives(a[0], ad[0], add[0], rho, rho_d, rho_dd)
+
+        euler = np.array([phi, theta, sample.yaw])
+        euler_rate = np.array([phi_d, theta_d, sample.yaw_rate])
+        euler_acc = np.array([phi_dd, theta_dd, sample.yaw_acc])
+        torque, omega, omega_dot = torque_from_euler(self.inertia, euler, euler_rate, euler_acc)
+        thrust = m * n
+        sq = self.mixer.rotor_speed_sq(thrust, torque)
+        return Reference(
+            sample=sample,
+            euler=euler,
+            euler_rate=euler_rate,
+            euler_acc=euler_acc,
+            body_rate=omega,
+            body_acc=omega_dot,
+            thrust=thrust,
+            thrust_rate=m * nd,
+            thrust_acc=m * ndd,
+            torque=torque,
+            rotor_speed_sq=sq,
+            rotor_speed=np.sqrt(np.maximum(sq, 0.0)),
+        )

@@ -1,0 +1,1 @@
+"""Trajectories: anything with ``sample(t) -> FlatSample`` and a ``duration``."""
