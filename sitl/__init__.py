@@ -1,0 +1,1 @@
+"""sitl: the plant process. Truth dynamics, rotors, sensors, and the simulators around them."""

@@ -1,0 +1,62 @@
+import math
+
+import numpy as np
+import pytest
+
+from flightstack.model.attitude import quat_from_euler, rotation_from_quat
+from flightstack.params import VehicleParams
+from sitl.plant import Plant
+from sitl.sensors import SensorModel, SensorNoise
+
+P = VehicleParams()
+
+
+def test_noiseless_sensors_report_the_truth():
+    plant = Plant(P)
+    plant.reset(pos=(1.0, 2.0, 3.0), vel=(0.1, 0.2, 0.3), quat=quat_from_euler(np.array([0.2, 0.1, -0.4])),
+                body_rate=(0.5, -0.2, 0.1), rotor_speed=[200.0] * 4)
+    s = SensorModel(SensorNoise.off(), np.random.default_rng(0)).sample(plant)
+    assert np.allclose(s.pos, plant.pos) and np.allclose(s.vel, plant.vel)
+    assert np.allclose(s.quat, plant.quat) and np.allclose(s.gyro, plant.body_rate)
+    # specific force: thrust / m along body z
+    assert np.allclose(s.accel, [0, 0, P.thrust_coeff_n_s2 * 4 * 200.0**2 / P.mass_kg], atol=1e-12)
+
+
+def test_accelerometer_reads_g_at_rest_and_zero_in_free_fall():
+    rng = np.random.default_rng(0)
+    model = SensorModel(SensorNoise.off(), rng)
+    plant = Plant(P)
+    plant.reset(quat=quat_from_euler(np.array([0.0, 0.0, 1.0])))
+    assert np.allclose(model.sample(plant).accel, [0, 0, P.gravity_m_s2])
+    plant.reset(pos=(0.0, 0.0, 100.0), quat=quat_from_euler(np.array([0.3, 0.2, 1.0])))
+    plant.step(np.zeros(4), 1000)
+    assert np.allclose(model.sample(plant).accel, 0.0, atol=1e-12)
+
+
+def test_noise_statistics_match_the_settings():
+    noise = SensorNoise()
+    plant = Plant(P)
+    plant.reset(pos=(0.0, 0.0, 1.0), rotor_speed=[P.omega_hover_rad_s] * 4)
+    model = SensorModel(noise, np.random.default_rng(7))
+    samples = [model.sample(plant) for _ in range(4000)]
+    pos = np.array([s.pos for s in samples]) - plant.pos
+    gyro = np.array([s.gyro for s in samples]) - model.gyro_bias
+    assert np.std(pos, axis=0) == pytest.approx([noise.pos_std_m] * 3, rel=0.1)
+    assert np.std(gyro, axis=0) == pytest.approx([noise.gyro_std_rad_s] * 3, rel=0.1)
+    angles = [math.acos(min(1.0, (np.trace(rotation_from_quat(s.quat).T @ rotation_from_quat(plant.quat)) - 1) / 2))
+              for s in samples]
+    # the angle of a 3-D Gaussian rotation vector has rms sqrt(3) sigma
+    assert math.sqrt(np.mean(np.square(angles))) == pytest.approx(math.sqrt(3) * noise.att_std_rad, rel=0.1)
+    assert np.allclose(np.mean(gyro, axis=0), 0.0, atol=3 * noise.gyro_std_rad_s / math.sqrt(4000) * 2)
+
+
+def test_same_seed_same_stream():
+    plant = Plant(P)
+    a = SensorModel(SensorNoise(), np.random.default_rng(5)).sample(plant)
+    b = SensorModel(SensorNoise(), np.random.default_rng(5)).sample(plant)
+    assert np.array_equal(a.pos, b.pos) and np.array_equal(a.accel, b.accel)
+
+
+def test_bad_noise_setting_is_refused():
+    with pytest.raises(ValueError, match="pos_std_m"):
+        SensorNoise(pos_std_m=-1.0)
