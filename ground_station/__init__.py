@@ -1,0 +1,1 @@
+"""ground_station: the operator's tool (missions, commands, telemetry logs and plots)."""
