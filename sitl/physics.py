@@ -11,7 +11,7 @@ another file could keep running stale machine code after that other file changed
 
 Geometry (``layout.rotor_geometry``): positions and spin senses of eq. 1.10, from which
 ``plant_wrench`` computes thrust and torque as sum r_i x f_i plus the yaw reactions,
-independently of the mixer matrix (tests/sitl/test_physics.py shows the two agree).
+independently of the mixer matrix (tests/sitl/test_rigid_body.py shows the two agree).
 
 Motor (per rotor, speed w >= 0, command w_r held constant over a step, so w_r' = 0)::
 
