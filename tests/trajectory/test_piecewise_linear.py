@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from flightstack.trajectory.piecewise_linear import HALF_DISTANCE, PiecewiseLinear
+
+WAYPOINTS = [[0, 0, 1], [6, 0, 1], [6, 4, 3], [1, 5, 2]]
+TRAJ = PiecewiseLinear(WAYPOINTS, 20.0)
+H = 2e-5
+
+
+def test_half_distance_is_512_over_525():
+    assert HALF_DISTANCE == pytest.approx(512 / 525, rel=1e-14)
+
+
+def test_total_time_and_segment_times():
+    assert TRAJ.duration == pytest.approx(20.0, rel=1e-12)
+    # eq. 3.17
+    assert np.allclose(TRAJ.segment_times, 5 / 8 * np.sqrt(21 * TRAJ.lengths / TRAJ.a_max))
+
+
+def test_rest_at_start_end_and_waypoints():
+    for t in TRAJ.starts:
+        s = TRAJ.sample(t)
+        for v in (s.vel, s.acc, s.jerk, s.snap):
+            assert np.allclose(v, 0.0, atol=1e-9)
+    assert np.allclose(TRAJ.sample(25.0).pos, WAYPOINTS[-1]) and np.allclose(TRAJ.sample(0.0).pos, WAYPOINTS[0])
+
+
+def test_peak_acceleration_and_speed_ratios_from_samples():
+    t = np.linspace(0, TRAJ.duration, 200_001)
+    samples = [TRAJ.sample(x) for x in t]
+    acc = np.array([np.linalg.norm(s.acc) for s in samples])
+    assert acc.max() == pytest.approx(512 / 405 * TRAJ.a_max, rel=1e-6)  # ERRATA 13
+    speed = np.array([np.linalg.norm(s.vel) for s in samples])
+    for i, (t0, t1) in enumerate(zip(TRAJ.starts[:-1], TRAJ.starts[1:])):
+        on = (t >= t0) & (t <= t1)
+        mean = TRAJ.lengths[i] / TRAJ.segment_times[i]
+        assert speed[on].max() == pytest.approx(21 / 8 * mean, rel=1e-6)  # ERRATA 14
+        # peak acceleration at 2 t_a / 3 into the segment
+        t_peak = t[on][np.argmax(acc[on] * (t[on] < t0 + TRAJ.segment_times[i] / 2))]
+        assert t_peak - t0 == pytest.approx(2 / 3 * TRAJ.segment_times[i] / 2, abs=2e-4)
+
+
+@pytest.mark.parametrize("t", np.concatenate([np.linspace(0.01, 19.99, 37), TRAJ.starts[1:-1],
+                                              TRAJ.starts[:-1] + TRAJ.segment_times / 2]))
+def test_derivatives_match_finite_differences_including_junctions(t):
+    s, sp, sm = TRAJ.sample(t), TRAJ.sample(t + H), TRAJ.sample(t - H)
+    scale = 1 + np.abs(sp.snap).max()
+    assert np.allclose(s.vel, (sp.pos - sm.pos) / (2 * H), atol=1e-6)
+    assert np.allclose(s.acc, (sp.vel - sm.vel) / (2 * H), atol=1e-6)
+    assert np.allclose(s.jerk, (sp.acc - sm.acc) / (2 * H), atol=1e-5)
+    assert np.allclose(s.snap, (sp.jerk - sm.jerk) / (2 * H), atol=1e-4 * scale)
+
+
+def test_c4_at_every_junction():
+    junctions = np.concatenate([TRAJ.starts[1:-1], TRAJ.starts[:-1] + TRAJ.segment_times / 2])
+    for t in junctions:
+        a, b = TRAJ.sample(t - 1e-9), TRAJ.sample(t + 1e-9)
+        for x, y in ((a.pos, b.pos), (a.vel, b.vel), (a.acc, b.acc), (a.jerk, b.jerk), (a.snap, b.snap)):
+            assert np.allclose(x, y, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "waypoints, time, match",
+    [([[0, 0, 0]], 10.0, "two waypoints"), ([[0, 0, 0], [0, 0, 0]], 10.0, "same point"),
+     ([[0, 0, 0], [1, 0, np.nan]], 10.0, "finite"), ([[0, 0, 0], [1, 0, 0]], 0.0, "positive")],
+)
+def test_bad_input_is_refused(waypoints, time, match):
+    with pytest.raises(ValueError, match=match):
+        PiecewiseLinear(waypoints, time)
