@@ -1,6 +1,7 @@
 """``sitl`` command line: the plant's tools. Subcommands grow with the stack.
 
-    sitl openloop [--duration S] [--rate HZ] [--lead S] [--config FILE] [--json] [--plot FILE.png]
+    sitl openloop [--duration S] [--rate HZ] [--lead S] [--torque-model exact|thesis]
+                  [--config FILE] [--json] [--plot FILE.png]
 """
 
 from __future__ import annotations
@@ -22,10 +23,12 @@ def _openloop(args: argparse.Namespace) -> int:
     if not (args.duration > 0 and args.rate > 0):
         print("sitl openloop: --duration and --rate must be positive", file=sys.stderr)
         return 2
+    from flightstack.model.flatness import FlatnessMap
     from sitl.openloop import fly_open_loop
 
     trajectory = Sinusoid(duration=args.duration)
-    result = fly_open_loop(params, trajectory, args.duration, args.rate, args.lead)
+    flatness = FlatnessMap(params, torque_model=args.torque_model)
+    result = fly_open_loop(params, trajectory, args.duration, args.rate, args.lead, flatness)
     summary = result.summary()
     if args.plot:
         from sitl.plots import plot_open_loop
@@ -34,8 +37,8 @@ def _openloop(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
-    print(f"Open-loop flight: flatness rotor speeds of a {args.duration:g} s sinusoidal trajectory, "
-          f"held at {args.rate:g} Hz, no feedback")
+    print(f"Open-loop flight: flatness rotor speeds ({args.torque_model} torque model) of a "
+          f"{args.duration:g} s sinusoidal trajectory, held at {args.rate:g} Hz, no feedback")
     print(f"  peak reference tilt     {summary['peak_tilt_deg']:8.2f} deg")
     print(f"  rotor speed range       {summary['rotor_speed_min_rad_s']:8.1f} .. "
           f"{summary['rotor_speed_max_rad_s']:.1f} rad/s (limit {params.omega_max_rad_s:.1f})")
@@ -58,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="command rate [Hz] (default 250)")
     p.add_argument("--lead", type=float, default=None, metavar="S",
                    help="command lead [s] (default: the rotor time constant at hover)")
+    p.add_argument("--torque-model", choices=["exact", "thesis"], default="exact",
+                   help="flatness torques: exact (corrected W, gyroscopic term; default) or thesis "
+                   "(eq. 1.2 as printed, to see ERRATA 2-3 in flight)")
     p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error, rotor speeds")

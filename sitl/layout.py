@@ -11,9 +11,8 @@ State ``x`` (17,)::
     [10:13] angular velocity Omega [rad/s], body FLU
     [13:17] rotor speeds w_i [rad/s]
 
-Auxiliary state ``aux`` (8,): time since the rotor command changed [s], on-ground flag
-(0/1), largest impact speed of the last step [m/s] (-1: none), the held command (4,),
-and a spare slot.
+Auxiliary state ``aux`` (7,): time since the rotor command changed [s], on-ground flag
+(0/1), largest impact speed of the last step [m/s] (-1: none), the held command (4,).
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ BODY_SIZE = 13
 
 AUX_SINCE_CHANGE, AUX_ON_GROUND, AUX_IMPACT = 0, 1, 2
 AUX_CMD = slice(3, 7)
-AUX_SIZE = 8
+AUX_SIZE = 7
 
 
 def rotor_geometry(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:

@@ -62,7 +62,6 @@ def fly_open_loop(
     duration_s: float,
     rate_hz: float = 250.0,
     lead_s: float | None = None,
-    plant: Plant | None = None,
     flatness: FlatnessMap | None = None,
 ) -> OpenLoopResult:
     """Start the plant on ``trajectory`` at t = 0 and feed it the flatness rotor speeds."""
@@ -71,7 +70,7 @@ def fly_open_loop(
     period_us = int(round(1e6 / rate_hz))
     lead = params.rotor_time_constant_hover_s if lead_s is None else lead_s
     fm = flatness if flatness is not None else FlatnessMap(params)
-    plant = plant if plant is not None else Plant(params)
+    plant = Plant(params)
     r0 = fm.reference(trajectory.sample(0.0))
     plant.reset(r0.sample.pos, r0.sample.vel, quat_from_euler(r0.euler), r0.body_rate, r0.rotor_speed)
     n = int(round(duration_s * 1e6 / period_us))

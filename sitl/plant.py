@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from flightstack.params import VehicleParams
-from sitl.physics import OK, advance, body_derivative, motor_torque_accel, warm_up
+from sitl.physics import OK, advance, body_derivative, warm_up
 from sitl.environment import Environment, Wind
 from sitl.layout import (
     AUX_CMD,
@@ -26,7 +26,6 @@ from sitl.layout import (
     ROTOR,
     STATE_SIZE,
     VEL,
-    motor_constants,
     pack_constants,
 )
 
@@ -149,10 +148,3 @@ class Plant:
         out = np.empty(BODY_SIZE)
         body_derivative(self.x, self.x[ROTOR], self.consts, self.wind.force, out)
         return out[3:6].copy()
-
-    def motor_torque_nm(self) -> np.ndarray:
-        """Motor torques T_mot [N m] (eq. 1.13) at the current speeds under the held command."""
-        c, alpha, k_c = motor_constants(self.params)
-        J = self.params.rotor_inertia_kg_m2
-        cmd = np.nan_to_num(self.aux[AUX_CMD])
-        return np.array([J * motor_torque_accel(w, u, c, alpha, k_c) for w, u in zip(self.x[ROTOR], cmd)])

@@ -60,8 +60,8 @@ class SensorModel:
     def __init__(self, noise: SensorNoise, rng: np.random.Generator):
         self.noise = noise
         self.rng = rng
-        self.gyro_bias = rng.normal(0.0, noise.gyro_bias_std_rad_s, 3) if noise.gyro_bias_std_rad_s else np.zeros(3)
-        self.accel_bias = rng.normal(0.0, noise.accel_bias_std_m_s2, 3) if noise.accel_bias_std_m_s2 else np.zeros(3)
+        self.gyro_bias = self._noise(noise.gyro_bias_std_rad_s)
+        self.accel_bias = self._noise(noise.accel_bias_std_m_s2)
 
     def _noise(self, std: float) -> np.ndarray:
         return self.rng.normal(0.0, std, 3) if std > 0 else np.zeros(3)

@@ -29,11 +29,6 @@ SINGULAR_COS_THETA = 1e-9
 """|cos theta| below this is treated as the rate map's singularity."""
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix: skew(a) @ b == cross(a, b)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -83,6 +78,29 @@ def euler_rate_matrix_dot(theta: float, psi: float, theta_dot: float, psi_dot: f
             [-sp * psi_dot * ct - cp * st * theta_dot, cp * psi_dot, 0.0],
             [-cp * psi_dot * ct + sp * st * theta_dot, -sp * psi_dot, 0.0],
             [ct * theta_dot, 0.0, 0.0],
+        ]
+    )
+
+
+def thesis_rate_matrix(phi: float, theta: float) -> np.ndarray:
+    """W_n of eq. 1.4 as printed: the Z-Y-X rate map, wrong for R = Rx Ry Rz (ERRATA 2).
+
+    Kept only to reproduce the thesis and to show, in tests, what the error costs.
+    """
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    return np.array([[1.0, 0.0, -st], [0.0, cf, ct * sf], [0.0, -sf, ct * cf]])
+
+
+def thesis_rate_matrix_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) -> np.ndarray:
+    """dW_n/dt along (phi_dot, theta_dot)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    return np.array(
+        [
+            [0.0, 0.0, -ct * theta_dot],
+            [0.0, -sf * phi_dot, -st * theta_dot * sf + ct * cf * phi_dot],
+            [0.0, -cf * phi_dot, -st * theta_dot * cf - ct * sf * phi_dot],
         ]
     )
 

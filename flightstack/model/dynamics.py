@@ -5,14 +5,22 @@ gives the exact form of eq. 1.2::
 
     tau = J (W eta_ddot + W_dot eta_dot) + Omega x (J Omega)
 
-The thesis keeps only J W eta_ddot + J W_dot eta_dot and drops the gyroscopic term.
+The thesis writes tau = J W_n eta_ddot + J W_n_dot eta_dot (eq. 1.2) with the Z-Y-X map
+W_n of eq. 1.4 and no gyroscopic term; ``torque_thesis_form`` reproduces it, for
+comparison only.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from flightstack.model.attitude import euler_rate_from_body_rate, euler_rate_matrix, euler_rate_matrix_dot
+from flightstack.model.attitude import (
+    euler_rate_from_body_rate,
+    euler_rate_matrix,
+    euler_rate_matrix_dot,
+    thesis_rate_matrix,
+    thesis_rate_matrix_dot,
+)
 
 
 def gyroscopic(inertia: np.ndarray, omega: np.ndarray) -> np.ndarray:
@@ -23,6 +31,15 @@ def gyroscopic(inertia: np.ndarray, omega: np.ndarray) -> np.ndarray:
     )
 
 
+def _inverse_dynamics(inertia, W, W_dot, euler_rate, euler_acc, gyro: bool):
+    omega = W @ euler_rate
+    omega_dot = W @ euler_acc + W_dot @ euler_rate
+    tau = inertia @ omega_dot
+    if gyro:
+        tau = tau + gyroscopic(inertia, omega)
+    return tau, omega, omega_dot
+
+
 def torque_from_euler(
     inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, euler_acc: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -30,10 +47,17 @@ def torque_from_euler(
     theta, psi = euler[1], euler[2]
     W = euler_rate_matrix(theta, psi)
     W_dot = euler_rate_matrix_dot(theta, psi, euler_rate[1], euler_rate[2])
-    omega = W @ euler_rate
-    omega_dot = W @ euler_acc + W_dot @ euler_rate
-    tau = inertia @ omega_dot + gyroscopic(inertia, omega)
-    return tau, omega, omega_dot
+    return _inverse_dynamics(inertia, W, W_dot, euler_rate, euler_acc, gyro=True)
+
+
+def torque_thesis_form(
+    inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, euler_acc: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 1.2 as printed: (tau, W_n eta_dot, W_n eta_ddot + W_n_dot eta_dot), ERRATA 2-3 uncorrected."""
+    phi, theta = euler[0], euler[1]
+    Wn = thesis_rate_matrix(phi, theta)
+    Wn_dot = thesis_rate_matrix_dot(phi, theta, euler_rate[0], euler_rate[1])
+    return _inverse_dynamics(inertia, Wn, Wn_dot, euler_rate, euler_acc, gyro=False)
 
 
 def euler_acc_from_torque(

@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import math
 import operator
+from types import MappingProxyType
 
 import numpy as np
 
 from flightstack.messages import FlatSample, Reference
-from flightstack.model.dynamics import torque_from_euler
+from flightstack.model.dynamics import torque_from_euler, torque_thesis_form
 from flightstack.model.mixer import Mixer
 from flightstack.params import VehicleParams
 
@@ -58,13 +59,21 @@ def _norm_derivatives(a, ad, add) -> tuple[float, float, float]:
     return n, nd, ndd
 
 
+TORQUE_MODELS = MappingProxyType({"exact": torque_from_euler, "thesis": torque_thesis_form})
+"""``exact``: corrected W and the gyroscopic term (the default); ``thesis``: eq. 1.2 as
+printed, for reproducing the thesis's error."""
+
+
 class FlatnessMap:
     """Maps flat samples to full references for one vehicle (its model, not the truth)."""
 
-    def __init__(self, params: VehicleParams, mixer: Mixer | None = None):
+    def __init__(self, params: VehicleParams, mixer: Mixer | None = None, torque_model: str = "exact"):
+        if torque_model not in TORQUE_MODELS:
+            raise ValueError(f"torque_model must be one of {', '.join(TORQUE_MODELS)}, got {torque_model!r}")
         self.params = params
         self.mixer = mixer if mixer is not None else Mixer(params)
         self.inertia = params.inertia_kg_m2
+        self._torque = TORQUE_MODELS[torque_model]
 
     def reference(self, sample: FlatSample) -> Reference:
         g, m = self.params.gravity_m_s2, self.params.mass_kg
@@ -84,7 +93,7 @@ class FlatnessMap:
         euler = np.array([phi, theta, sample.yaw])
         euler_rate = np.array([phi_d, theta_d, sample.yaw_rate])
         euler_acc = np.array([phi_dd, theta_dd, sample.yaw_acc])
-        torque, omega, omega_dot = torque_from_euler(self.inertia, euler, euler_rate, euler_acc)
+        torque, omega, omega_dot = self._torque(self.inertia, euler, euler_rate, euler_acc)
         thrust = m * n
         sq = self.mixer.rotor_speed_sq(thrust, torque)
         return Reference(

@@ -1,6 +1,8 @@
 """Conversions between the inside frames (world ENU, body FLU) and MAVLink's (NED, FRD).
 
-One function each way, all tested both ways (tests/model/test_frames.py):
+One function each way, all tested both ways (tests/model/test_frames.py). Each of
+these maps is its own inverse, so the "back" name is the same function as the "there"
+name:
 
 * vectors: ENU (east, north, up) <-> NED (north, east, down): swap x and y, negate z;
   FLU (forward, left, up) <-> FRD (forward, right, down): negate y and z;
@@ -15,7 +17,7 @@ import math
 
 import numpy as np
 
-from flightstack.model.attitude import quat_from_rotation, rotation_from_quat
+from flightstack.model.attitude import quat_from_rotation, rot_x, rot_y, rot_z, rotation_from_quat
 
 T_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """v_ned = T_NED_ENU @ v_enu (its own inverse)."""
@@ -29,30 +31,23 @@ def enu_to_ned(v: np.ndarray) -> np.ndarray:
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
-def ned_to_enu(v: np.ndarray) -> np.ndarray:
-    """World vector NED -> ENU; works on (3,) or (N, 3)."""
-    v = np.asarray(v, dtype=float)
-    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
-
-
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """Body vector FLU -> FRD; works on (3,) or (N, 3)."""
     v = np.asarray(v, dtype=float)
     return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
 
 
-def frd_to_flu(v: np.ndarray) -> np.ndarray:
-    """Body vector FRD -> FLU; works on (3,) or (N, 3)."""
-    v = np.asarray(v, dtype=float)
-    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
-
-
 def rotation_enu_flu_to_ned_frd(R_enu_flu: np.ndarray) -> np.ndarray:
+    """R_ned_frd = T_NED_ENU R_enu_flu T_FRD_FLU (both T are their own inverses)."""
     return T_NED_ENU @ R_enu_flu @ T_FRD_FLU
 
 
-def rotation_ned_frd_to_enu_flu(R_ned_frd: np.ndarray) -> np.ndarray:
-    return T_NED_ENU @ R_ned_frd @ T_FRD_FLU
+ned_to_enu = enu_to_ned
+"""World vector NED -> ENU (the same swap and sign flip)."""
+frd_to_flu = flu_to_frd
+"""Body vector FRD -> FLU (the same sign flips)."""
+rotation_ned_frd_to_enu_flu = rotation_enu_flu_to_ned_frd
+"""R_enu_flu = T_NED_ENU R_ned_frd T_FRD_FLU."""
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
@@ -79,14 +74,4 @@ def mavlink_rpy_from_rotation(R_enu_flu: np.ndarray) -> tuple[float, float, floa
 
 def rotation_from_mavlink_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R_world_body (ENU <- FLU) from MAVLink ATTITUDE roll, pitch, yaw [rad]."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    R_ned_frd = np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-    return rotation_ned_frd_to_enu_flu(R_ned_frd)
+    return rotation_ned_frd_to_enu_flu(rot_z(yaw) @ rot_y(pitch) @ rot_x(roll))

@@ -58,18 +58,20 @@ class PiecewiseLinear:
         self.yaw = float(yaw_rad)
 
     def _along(self, i: int, tau: float) -> np.ndarray:
-        """(s, v, a, jerk, snap) along segment i at local time tau."""
+        """(s, v, a, jerk, snap) along segment i at local time tau.
+
+        The decelerating half mirrors the accelerating one: s(tau) = s_i - S(t_i - tau),
+        so its n-th derivative is (-1)^(n+1) S^(n)(t_i - tau) for n >= 1.
+        """
         t_i = self.segment_times[i]
         t_h = t_i / 4.0
-        a = self.a_max
-        if tau <= t_i / 2:
-            u = tau / t_h
-            return np.array([a * t_h ** (2 - n) * d(u) for n, d in enumerate(_DERIVS)])
-        u = (t_i - tau) / t_h
-        mirrored = np.array([a * t_h ** (2 - n) * d(u) * (-1) ** n for n, d in enumerate(_DERIVS)])
-        mirrored[0] = self.lengths[i] - mirrored[0]
-        mirrored[1:] *= -1.0
-        return mirrored
+        mirrored = tau > t_i / 2
+        u = (t_i - tau if mirrored else tau) / t_h
+        out = np.array([self.a_max * t_h ** (2 - n) * d(u) for n, d in enumerate(_DERIVS)])
+        if mirrored:
+            out[0] = self.lengths[i] - out[0]
+            out[2::2] *= -1.0  # (-1)^(n+1) < 0 for n = 2, 4: acceleration and snap
+        return out
 
     def sample(self, t: float) -> FlatSample:
         z = np.zeros(3)

@@ -17,7 +17,8 @@ from flightstack.model.attitude import (
     quat_multiply,
     rotation_from_euler,
     rotation_from_quat,
-    skew,
+    thesis_rate_matrix,
+    thesis_rate_matrix_dot,
 )
 
 angle = st.floats(-math.pi, math.pi)
@@ -37,14 +38,6 @@ def body_rate_by_differences(euler, euler_rate, h=1e-6):
     return vee(R.T @ (Rp - Rm) / (2 * h))
 
 
-def thesis_wn(phi, theta):
-    """Eq. 1.4 as printed: the Z-Y-X map (ERRATA 2)."""
-    return np.array(
-        [[1, 0, -math.sin(theta)], [0, math.cos(phi), math.cos(theta) * math.sin(phi)],
-         [0, -math.sin(phi), math.cos(theta) * math.cos(phi)]]
-    )
-
-
 @given(angle, pitch, angle, rate, rate, rate)
 def test_rate_map_matches_finite_differences(phi, theta, psi, dphi, dtheta, dpsi):
     euler, euler_rate = np.array([phi, theta, psi]), np.array([dphi, dtheta, dpsi])
@@ -56,7 +49,7 @@ def test_thesis_rate_map_is_wrong_for_this_rotation_order():
     euler, euler_rate = np.array([0.3, -0.4, 0.9]), np.array([0.5, -0.7, 1.1])
     expected = body_rate_by_differences(euler, euler_rate)
     assert np.allclose(euler_rate_matrix(euler[1], euler[2]) @ euler_rate, expected, atol=1e-8)
-    assert np.linalg.norm(thesis_wn(euler[0], euler[1]) @ euler_rate - expected) > 0.1
+    assert np.linalg.norm(thesis_rate_matrix(euler[0], euler[1]) @ euler_rate - expected) > 0.1
 
 
 @given(pitch, angle, rate, rate)
@@ -129,6 +122,23 @@ def test_known_poses():
     assert (R @ [0, 0, 1])[0] > 0
 
 
-def test_skew():
-    a, b = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.1, -4.0])
-    assert np.allclose(skew(a) @ b, np.cross(a, b))
+def test_thesis_rate_map_is_the_z_y_x_map():
+    """W_n (eq. 1.4) is right for R = Rz(psi) Ry(theta) Rx(phi), the other order."""
+    euler, euler_rate = np.array([0.3, -0.4, 0.9]), np.array([0.5, -0.7, 1.1])
+    h = 1e-6
+
+    def zyx(e):
+        from flightstack.model.attitude import rot_x, rot_y, rot_z
+
+        return rot_z(e[2]) @ rot_y(e[1]) @ rot_x(e[0])
+
+    R = zyx(euler)
+    omega = vee(R.T @ (zyx(euler + h * euler_rate) - zyx(euler - h * euler_rate)) / (2 * h))
+    assert np.allclose(thesis_rate_matrix(euler[0], euler[1]) @ euler_rate, omega, atol=1e-8)
+
+
+@given(angle, pitch, rate, rate)
+def test_thesis_rate_map_derivative_matches_finite_differences(phi, theta, dphi, dtheta):
+    h = 1e-6
+    fd = (thesis_rate_matrix(phi + h * dphi, theta + h * dtheta) - thesis_rate_matrix(phi - h * dphi, theta - h * dtheta)) / (2 * h)
+    assert np.allclose(thesis_rate_matrix_dot(phi, theta, dphi, dtheta), fd, atol=1e-7)

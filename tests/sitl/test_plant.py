@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from flightstack.model.attitude import quat_from_euler, rotation_from_quat
-from flightstack.model.dynamics import torque_from_euler
 from flightstack.model.flatness import FlatnessMap
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
@@ -74,29 +73,9 @@ def test_open_loop_flatness_feed_stays_on_a_30_degree_trajectory():
 
 def test_open_loop_with_the_thesis_rate_map_leaves_the_trajectory():
     """ERRATA 2-3 shown in flight: torques from eq. 1.4's W_n (and no gyroscopic term) miss."""
-
-    class ThesisFlatness(FlatnessMap):
-        def reference(self, sample):
-            r = super().reference(sample)
-            phi, th, _ = r.euler
-            def wn(e):
-                p_, t_ = e[0], e[1]
-                return np.array([[1, 0, -math.sin(t_)], [0, math.cos(p_), math.cos(t_) * math.sin(p_)],
-                                 [0, -math.sin(p_), math.cos(t_) * math.cos(p_)]])
-            h = 1e-6
-            wn_dot = (wn(r.euler + h * r.euler_rate) - wn(r.euler - h * r.euler_rate)) / (2 * h)
-            tau = self.inertia @ (wn(r.euler) @ r.euler_acc + wn_dot @ r.euler_rate)
-            sq = self.mixer.rotor_speed_sq(r.thrust, tau)
-            return type(r)(**{**r.__dict__, "torque": tau, "rotor_speed_sq": sq,
-                              "rotor_speed": np.sqrt(np.maximum(sq, 0.0)), "body_rate": wn(r.euler) @ r.euler_rate})
-
     right = fly_open_loop(P, Sinusoid(), 3.0).summary()["max_error_m"]
-    wrong = fly_open_loop(P, Sinusoid(), 3.0, flatness=ThesisFlatness(P)).summary()["max_error_m"]
+    wrong = fly_open_loop(P, Sinusoid(), 3.0, flatness=FlatnessMap(P, torque_model="thesis")).summary()["max_error_m"]
     assert right < 0.01 < wrong
-    # and the exact inverse dynamics is what the flatness map uses
-    e, ed, edd = np.array([0.1, 0.2, 0.3]), np.array([0.4, -0.5, 0.6]), np.array([1.0, 2.0, -3.0])
-    tau, omega, _ = torque_from_euler(P.inertia_kg_m2, e, ed, edd)
-    assert np.linalg.norm(np.cross(omega, P.inertia_kg_m2 @ omega)) > 0
 
 
 def test_rests_on_the_ground_without_sinking_and_lifts_off_above_weight():
