@@ -9,6 +9,9 @@ Rows:
 * plant, 4 ms call: one ``Plant.step`` over a whole 250 Hz control period;
 * plant interpreted: the same kernels run by the Python interpreter
   (NUMBA_DISABLE_JIT=1, in a subprocess), the alternative to compiling;
+* rigid-body derivative, three ways: compiled (timed inside a compiled loop, so without
+  call overhead), the same plain-float code interpreted, and written with numpy
+  3-vector operations: the alternatives the plant's implementation was chosen from;
 * flatness map, trajectory sample and mixer: one call each.
 """
 
@@ -89,6 +92,54 @@ def model_rows() -> dict[str, float]:
     }
 
 
+def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
+    """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
+    f = k * omega**2
+    F = f.sum()
+    tau = np.cross(positions, np.outer(f, [0.0, 0.0, 1.0])).sum(axis=0) + np.array([0.0, 0.0, yaw_sign @ (b * omega**2)])
+    q, w = x[6:10], x[10:13]
+    z_body = np.array([2 * (q[1] * q[3] + q[0] * q[2]), 2 * (q[2] * q[3] - q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2)])
+    acc = F * z_body / m - np.array([0.0, 0.0, g])
+    qdot = 0.5 * np.array([-q[1:] @ w, *(q[0] * w + np.cross(q[1:], w))])
+    wdot = (tau - np.cross(w, J * w)) / J
+    return np.concatenate([x[3:6], acc, qdot, wdot])
+
+
+def body_derivative_rows() -> dict[str, float]:
+    from numba import njit
+
+    from flightstack.params import VehicleParams
+    from sitl.environment import Environment
+    from sitl.layout import pack_constants, rotor_geometry
+    from sitl.physics import body_derivative
+    from sitl.plant import DEFAULT_GRID
+
+    p = VehicleParams()
+    consts = pack_constants(p, Environment(), DEFAULT_GRID)
+    x = np.zeros(17)
+    x[6:10] = [0.9, 0.1, -0.2, 0.37]
+    x[10:13] = [0.3, -0.2, 0.5]
+    omega, f_ext, out = np.full(4, 200.0), np.zeros(3), np.empty(13)
+
+    @njit
+    def compiled_loop(n, x, omega, consts, f_ext, out):
+        for _ in range(n):
+            body_derivative(x, omega, consts, f_ext, out)
+            x[0] += out[0] * 1e-12  # keep the call from being optimized away
+
+    n = 200_000
+    compiled_loop(10, x, omega, consts, f_ext, out)
+    compiled = _median_us(lambda: compiled_loop(n, x, omega, consts, f_ext, out), 1) / n
+    positions, yaw_sign = rotor_geometry(p)
+    J = np.diag(p.inertia_kg_m2)
+    args = (x, omega, J, p.mass_kg, p.gravity_m_s2, p.thrust_coeff_n_s2, positions, yaw_sign, p.drag_coeff_nm_s2)
+    return {
+        "body_derivative_compiled_us": compiled,
+        "body_derivative_interpreted_us": _median_us(lambda: body_derivative.py_func(x, omega, consts, f_ext, out), 2000),
+        "body_derivative_numpy_us": _median_us(lambda: _numpy_body_derivative(*args), 2000),
+    }
+
+
 def interpreted_plant_us() -> float:
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     code = "import json; from benchmarks.run import plant_rows; print(json.dumps(plant_rows(400)))"
@@ -103,6 +154,9 @@ ROWS = [
     ("plant real-time factor (1 ms calls)", "plant_real_time_factor", "x"),
     ("plant real-time factor (4 ms calls)", "plant_real_time_factor_4ms_calls", "x"),
     ("plant step, 1 ms, interpreted (NUMBA_DISABLE_JIT=1)", "plant_step_1ms_interpreted_us", "us"),
+    ("rigid-body derivative, compiled", "body_derivative_compiled_us", "us"),
+    ("rigid-body derivative, plain floats interpreted", "body_derivative_interpreted_us", "us"),
+    ("rigid-body derivative, numpy 3-vectors", "body_derivative_numpy_us", "us"),
     ("flatness map evaluation", "flatness_us", "us"),
     ("trajectory sample (analytic sinusoid)", "trajectory_sample_us", "us"),
     ("mixer allocation (prioritized, saturating)", "mixer_allocate_us", "us"),
@@ -115,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
-    results = {**plant_rows(steps), **model_rows()}
+    results = {**plant_rows(steps), **body_derivative_rows(), **model_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))
