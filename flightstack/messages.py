@@ -15,7 +15,12 @@ import numpy as np
 
 @dataclass(frozen=True)
 class FlatSample:
-    """What a trajectory returns for one time: the flat outputs and their derivatives."""
+    """What a trajectory returns: the flat outputs and their derivatives.
+
+    For one time ``t`` is a float, vectors are (3,) and yaw terms floats. A trajectory
+    sampled at N times returns the same fields stacked: ``t`` (N,), vectors (N, 3),
+    yaw terms (N,). The flatness map accepts both.
+    """
 
     t: float
     """time [s] since the trajectory's start"""
@@ -39,7 +44,11 @@ class FlatSample:
 
 @dataclass(frozen=True)
 class Reference:
-    """A flat sample with everything the flatness map derives from it (eq. 3.10, corrected)."""
+    """A flat sample with everything the flatness map derives from it (eq. 3.10, corrected).
+
+    Shapes as documented for one sample; a stacked ``FlatSample`` of N times gives every
+    field a leading axis of N.
+    """
 
     sample: FlatSample
     euler: np.ndarray

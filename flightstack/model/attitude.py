@@ -62,46 +62,58 @@ def euler_from_rotation(R: np.ndarray) -> np.ndarray:
     return np.array([phi, theta, psi])
 
 
-def euler_rate_matrix(theta: float, psi: float) -> np.ndarray:
-    """W(theta, psi): Omega_body = W @ eta_dot (ERRATA 2)."""
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([[cp * ct, sp, 0.0], [-sp * ct, cp, 0.0], [st, 0.0, 1.0]])
+def _matrices(shape: tuple[int, ...], entries: dict[tuple[int, int], object]) -> np.ndarray:
+    """Stacked 3x3 matrices of ``shape + (3, 3)``: the given entries, zeros elsewhere."""
+    out = np.zeros(shape + (3, 3))
+    for (i, j), value in entries.items():
+        out[..., i, j] = value
+    return out
 
 
-def euler_rate_matrix_dot(theta: float, psi: float, theta_dot: float, psi_dot: float) -> np.ndarray:
+def euler_rate_matrix(theta, psi) -> np.ndarray:
+    """W(theta, psi): Omega_body = W @ eta_dot (ERRATA 2). Arrays give stacked (..., 3, 3)."""
+    ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    return _matrices(np.shape(ct), {(0, 0): cp * ct, (0, 1): sp, (1, 0): -sp * ct, (1, 1): cp, (2, 0): st, (2, 2): 1.0})
+
+
+def euler_rate_matrix_dot(theta, psi, theta_dot, psi_dot) -> np.ndarray:
     """dW/dt along (theta_dot, psi_dot)."""
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array(
-        [
-            [-sp * psi_dot * ct - cp * st * theta_dot, cp * psi_dot, 0.0],
-            [-cp * psi_dot * ct + sp * st * theta_dot, -sp * psi_dot, 0.0],
-            [ct * theta_dot, 0.0, 0.0],
-        ]
+    ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    return _matrices(
+        np.shape(ct * theta_dot),
+        {
+            (0, 0): -sp * psi_dot * ct - cp * st * theta_dot,
+            (0, 1): cp * psi_dot,
+            (1, 0): -cp * psi_dot * ct + sp * st * theta_dot,
+            (1, 1): -sp * psi_dot,
+            (2, 0): ct * theta_dot,
+        },
     )
 
 
-def thesis_rate_matrix(phi: float, theta: float) -> np.ndarray:
+def thesis_rate_matrix(phi, theta) -> np.ndarray:
     """W_n of eq. 1.4 as printed: the Z-Y-X rate map, wrong for R = Rx Ry Rz (ERRATA 2).
 
     Kept only to reproduce the thesis and to show, in tests, what the error costs.
     """
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    return np.array([[1.0, 0.0, -st], [0.0, cf, ct * sf], [0.0, -sf, ct * cf]])
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    return _matrices(
+        np.shape(cf * ct), {(0, 0): 1.0, (0, 2): -st, (1, 1): cf, (1, 2): ct * sf, (2, 1): -sf, (2, 2): ct * cf}
+    )
 
 
-def thesis_rate_matrix_dot(phi: float, theta: float, phi_dot: float, theta_dot: float) -> np.ndarray:
+def thesis_rate_matrix_dot(phi, theta, phi_dot, theta_dot) -> np.ndarray:
     """dW_n/dt along (phi_dot, theta_dot)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    return np.array(
-        [
-            [0.0, 0.0, -ct * theta_dot],
-            [0.0, -sf * phi_dot, -st * theta_dot * sf + ct * cf * phi_dot],
-            [0.0, -cf * phi_dot, -st * theta_dot * cf - ct * sf * phi_dot],
-        ]
+    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    return _matrices(
+        np.shape(cf * ct * phi_dot * theta_dot),
+        {
+            (0, 2): -ct * theta_dot,
+            (1, 1): -sf * phi_dot,
+            (1, 2): -st * theta_dot * sf + ct * cf * phi_dot,
+            (2, 1): -cf * phi_dot,
+            (2, 2): -st * theta_dot * cf - ct * sf * phi_dot,
+        },
     )
 
 

@@ -22,8 +22,6 @@ rotor speeds from the inverse mixer (eq. 2.18). No numerical differentiation.
 
 from __future__ import annotations
 
-import math
-import operator
 from types import MappingProxyType
 
 import numpy as np
@@ -37,26 +35,27 @@ MIN_THRUST_ACC = 1e-6
 """|(a_y, a_z)| [m/s^2] below this (free fall, or thrust horizontal): attitude singular."""
 
 
-def _atan2_derivatives(N: float, Nd: float, Ndd: float, D: float, Dd: float, Ddd: float) -> tuple[float, float, float]:
+def _atan2_derivatives(N, Nd, Ndd, D, Dd, Ddd):
     S = N * N + D * D
     num = Nd * D - N * Dd
     rate = num / S
     acc = (Ndd * D - N * Ddd) / S - num * 2.0 * (N * Nd + D * Dd) / (S * S)
-    return math.atan2(N, D), rate, acc
+    return np.arctan2(N, D), rate, acc
 
 
-def _dot(u, v) -> float:
-    return sum(map(operator.mul, u, v))
-
-
-def _norm_derivatives(a, ad, add) -> tuple[float, float, float]:
-    """|a| and its first two time derivatives, for sequences of floats of equal length."""
-    n = math.sqrt(_dot(a, a))
-    if n < MIN_THRUST_ACC:
-        return n, 0.0, 0.0
-    nd = _dot(a, ad) / n
-    ndd = (_dot(ad, ad) + _dot(a, add)) / n - nd * nd / n
+def _norm_derivatives(a: np.ndarray, ad: np.ndarray, add: np.ndarray):
+    """|a| and its first two time derivatives along the last axis; derivatives 0 where |a| vanishes."""
+    n = np.sqrt((a * a).sum(axis=-1))
+    vanishing = n < MIN_THRUST_ACC
+    safe = n + vanishing  # 1 added where |a| vanishes, so nothing divides by zero
+    nd = (a * ad).sum(axis=-1) / safe * ~vanishing
+    ndd = (((ad * ad).sum(axis=-1) + (a * add).sum(axis=-1)) / safe - nd * nd / safe) * ~vanishing
     return n, nd, ndd
+
+
+def _stack(*components) -> np.ndarray:
+    """Components of shape () or (N,) stacked along a new last axis."""
+    return np.moveaxis(np.array(components), 0, -1)
 
 
 TORQUE_MODELS = MappingProxyType({"exact": torque_from_euler, "thesis": torque_thesis_form})
@@ -76,26 +75,30 @@ class FlatnessMap:
         self._torque = TORQUE_MODELS[torque_model]
 
     def reference(self, sample: FlatSample) -> Reference:
+        """The reference for one sample, or for a stacked series (fields gain a leading axis)."""
         g, m = self.params.gravity_m_s2, self.params.mass_kg
-        a = (float(sample.acc[0]), float(sample.acc[1]), float(sample.acc[2]) + g)
-        ad = tuple(float(v) for v in sample.jerk)
-        add = tuple(float(v) for v in sample.snap)
+        a = np.asarray(sample.acc, dtype=float) + np.array([0.0, 0.0, g])
+        ad = np.asarray(sample.jerk, dtype=float)
+        add = np.asarray(sample.snap, dtype=float)
         n, nd, ndd = _norm_derivatives(a, ad, add)
         # rho = |(a_y, a_z)| and its derivatives, for theta = atan2(a_x, rho)
-        rho, rho_d, rho_dd = _norm_derivatives(a[1:], ad[1:], add[1:])
-        if rho < MIN_THRUST_ACC:
-            raise ValueError(
-                f"thrust vanishes or lies horizontal at t = {sample.t:.6f} s: the Euler angles are singular"
-            )
-        phi, phi_d, phi_dd = _atan2_derivatives(-a[1], -ad[1], -add[1], a[2], ad[2], add[2])
-        theta, theta_d, theta_dd = _atan2_derivatives(a[0], ad[0], add[0], rho, rho_d, rho_dd)
+        rho, rho_d, rho_dd = _norm_derivatives(a[..., 1:], ad[..., 1:], add[..., 1:])
+        if np.any(rho < MIN_THRUST_ACC):
+            t = np.broadcast_to(sample.t, np.shape(rho))[rho < MIN_THRUST_ACC].flat[0]
+            raise ValueError(f"thrust vanishes or lies horizontal at t = {t:.6f} s: the Euler angles are singular")
+        phi, phi_d, phi_dd = _atan2_derivatives(
+            -a[..., 1], -ad[..., 1], -add[..., 1], a[..., 2], ad[..., 2], add[..., 2]
+        )
+        theta, theta_d, theta_dd = _atan2_derivatives(a[..., 0], ad[..., 0], add[..., 0], rho, rho_d, rho_dd)
 
-        euler = np.array([phi, theta, sample.yaw])
-        euler_rate = np.array([phi_d, theta_d, sample.yaw_rate])
-        euler_acc = np.array([phi_dd, theta_dd, sample.yaw_acc])
+        zero = 0.0 * phi  # yaw terms take the samples' shape
+        euler = _stack(phi, theta, zero + sample.yaw)
+        euler_rate = _stack(phi_d, theta_d, zero + sample.yaw_rate)
+        euler_acc = _stack(phi_dd, theta_dd, zero + sample.yaw_acc)
         torque, omega, omega_dot = self._torque(self.inertia, euler, euler_rate, euler_acc)
         thrust = m * n
         sq = self.mixer.rotor_speed_sq(thrust, torque)
+        scalar = np.ndim(thrust) == 0
         return Reference(
             sample=sample,
             euler=euler,
@@ -103,9 +106,9 @@ class FlatnessMap:
             euler_acc=euler_acc,
             body_rate=omega,
             body_acc=omega_dot,
-            thrust=thrust,
-            thrust_rate=m * nd,
-            thrust_acc=m * ndd,
+            thrust=float(thrust) if scalar else thrust,
+            thrust_rate=float(m * nd) if scalar else m * nd,
+            thrust_acc=float(m * ndd) if scalar else m * ndd,
             torque=torque,
             rotor_speed_sq=sq,
             rotor_speed=np.sqrt(np.maximum(sq, 0.0)),

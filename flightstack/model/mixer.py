@@ -92,8 +92,12 @@ class Mixer:
         return float(w[0]), w[1:]
 
     def rotor_speed_sq(self, thrust: float, torque: np.ndarray) -> np.ndarray:
-        """Unconstrained inverse (eq. 2.18); entries may be negative or above w_max^2."""
-        return self.inverse @ np.array([thrust, torque[0], torque[1], torque[2]])
+        """Unconstrained inverse (eq. 2.18); entries may be negative or above w_max^2.
+
+        Broadcasts: thrust (...,) and torque (..., 3) give (..., 4)."""
+        torque = np.asarray(torque, dtype=float)
+        wrench = np.concatenate([np.broadcast_to(thrust, torque.shape[:-1])[..., None], torque], axis=-1)
+        return wrench @ self.inverse.T
 
     def allocate(self, thrust: float, torque: np.ndarray) -> MixerOutput:
         """Rotor commands within [0, w_max] with the documented priority."""

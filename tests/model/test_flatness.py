@@ -85,3 +85,18 @@ def test_free_fall_is_refused():
     z = np.zeros(3)
     with pytest.raises(ValueError, match="singular"):
         FM.reference(FlatSample(0.0, z, z, np.array([0, 0, -P.gravity_m_s2]), z, z, 0.0, 0.0, 0.0))
+
+
+def test_stacked_samples_give_the_per_sample_references():
+    samples = [TRAJ.sample(t) for t in TIMES]
+    stacked = FlatSample(
+        TIMES, *(np.array([getattr(s, f) for s in samples]) for f in ("pos", "vel", "acc", "jerk", "snap",
+                                                                       "yaw", "yaw_rate", "yaw_acc"))
+    )
+    for name in ("euler", "euler_rate", "euler_acc", "body_rate", "body_acc", "torque", "rotor_speed_sq"):
+        many = getattr(FM.reference(stacked), name)
+        assert many.shape == (len(TIMES), len(getattr(ref(0.1), name)))
+        assert np.allclose(many, [getattr(ref(t), name) for t in TIMES], rtol=1e-12, atol=1e-12)
+    thesis_form = FlatnessMap(P, torque_model="thesis")
+    assert np.allclose(thesis_form.reference(stacked).torque, [thesis_form.reference(s).torque for s in samples])
+    assert np.allclose(FM.reference(stacked).thrust, [ref(t).thrust for t in TIMES])
