@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightstack.messages import FlatSample
+from flightstack.trajectory.base import as_times, flat_sample
 
 
 @dataclass(frozen=True)
@@ -26,22 +27,18 @@ class Sinusoid:
     yaw_frequency_hz: float = 0.2
     duration: float = 3.0
 
-    def sample(self, t: float) -> FlatSample:
+    def sample(self, t: float | np.ndarray) -> FlatSample:
+        times, scalar = as_times(t)
         w = 2 * math.pi * np.asarray(self.frequency_hz)
-        arg = w * t + np.asarray(self.phase_rad)
+        arg = w * times[:, None] + np.asarray(self.phase_rad)
         A = np.asarray(self.amplitude_m)
         s, c = np.sin(arg), np.cos(arg)
+        derivs = np.array([np.asarray(self.center_m) + A * s, A * w * c, -A * w**2 * s, -A * w**3 * c, A * w**4 * s])
+        return flat_sample(times, derivs, self, scalar)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The yaw terms: this trajectory is its own yaw profile."""
         wy = 2 * math.pi * self.yaw_frequency_hz
-        ys, yc = math.sin(wy * t), math.cos(wy * t)
+        ys, yc = np.sin(wy * t), np.cos(wy * t)
         Ay = self.yaw_amplitude_rad
-        return FlatSample(
-            t=t,
-            pos=np.asarray(self.center_m) + A * s,
-            vel=A * w * c,
-            acc=-A * w**2 * s,
-            jerk=-A * w**3 * c,
-            snap=A * w**4 * s,
-            yaw=self.yaw0_rad + Ay * ys,
-            yaw_rate=Ay * wy * yc,
-            yaw_acc=-Ay * wy**2 * ys,
-        )
+        return self.yaw0_rad + Ay * ys, Ay * wy * yc, -Ay * wy**2 * ys

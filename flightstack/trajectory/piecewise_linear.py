@@ -25,6 +25,14 @@ import math
 import numpy as np
 
 from flightstack.messages import FlatSample
+from flightstack.trajectory.base import (
+    YawProfile,
+    as_times,
+    flat_sample,
+    rest_after_end,
+    validated_waypoints,
+)
+from flightstack.trajectory.yaw import ConstantYaw
 
 # v'(u) / a_max = 0.6 u^5 - 2.8 u^4 + 3.2 u^3; coefficients of S, v, v', v'', v''' in u
 _S = np.polynomial.Polynomial([0, 0, 0, 0, 0, 0.8 / 5, -0.56 / 6, 0.1 / 7])  # S / (a t_h^2)
@@ -35,19 +43,12 @@ HALF_DISTANCE = float(_S(2.0))  # S(t_a) / (a_max t_h^2)
 class PiecewiseLinear:
     """Rest-to-rest straight segments through ``waypoints`` (N, 3) in ``total_time_s``."""
 
-    def __init__(self, waypoints, total_time_s: float, yaw_rad: float = 0.0):
-        pts = np.asarray(waypoints, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
-            raise ValueError("need at least two waypoints of three coordinates each")
-        if not np.all(np.isfinite(pts)):
-            raise ValueError("waypoints must be finite")
-        seg = np.diff(pts, axis=0)
-        lengths = np.linalg.norm(seg, axis=1)
-        if np.any(lengths == 0):
-            i = int(np.argmin(lengths))
-            raise ValueError(f"waypoints {i + 1} and {i + 2} are the same point")
+    def __init__(self, waypoints, total_time_s: float, yaw: YawProfile | None = None):
+        pts = validated_waypoints(waypoints)
         if not (math.isfinite(total_time_s) and total_time_s > 0):
             raise ValueError(f"total time must be positive, got {total_time_s!r}")
+        seg = np.diff(pts, axis=0)
+        lengths = np.linalg.norm(seg, axis=1)
         self.waypoints = pts
         self.lengths = lengths
         self.directions = seg / lengths[:, None]
@@ -55,10 +56,10 @@ class PiecewiseLinear:
         self.segment_times = (5.0 / 8.0) * np.sqrt(21.0 * lengths / self.a_max)
         self.starts = np.concatenate([[0.0], np.cumsum(self.segment_times)])
         self.duration = float(self.starts[-1])
-        self.yaw = float(yaw_rad)
+        self.yaw = yaw if yaw is not None else ConstantYaw()
 
-    def _along(self, i: int, tau: float) -> np.ndarray:
-        """(s, v, a, jerk, snap) along segment i at local time tau.
+    def _along(self, i: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """(s, v, a, jerk, snap) (5, N) along segments i at local times tau.
 
         The decelerating half mirrors the accelerating one: s(tau) = s_i - S(t_i - tau),
         so its n-th derivative is (-1)^(n+1) S^(n)(t_i - tau) for n >= 1.
@@ -66,19 +67,19 @@ class PiecewiseLinear:
         t_i = self.segment_times[i]
         t_h = t_i / 4.0
         mirrored = tau > t_i / 2
-        u = (t_i - tau if mirrored else tau) / t_h
+        u = np.where(mirrored, t_i - tau, tau) / t_h
         out = np.array([self.a_max * t_h ** (2 - n) * d(u) for n, d in enumerate(_DERIVS)])
-        if mirrored:
-            out[0] = self.lengths[i] - out[0]
-            out[2::2] *= -1.0  # (-1)^(n+1) < 0 for n = 2, 4: acceleration and snap
+        out[0] = np.where(mirrored, self.lengths[i] - out[0], out[0])
+        out[2::2] *= np.where(mirrored, -1.0, 1.0)  # (-1)^(n+1) < 0 for n = 2, 4: acceleration and snap
         return out
 
-    def sample(self, t: float) -> FlatSample:
-        z = np.zeros(3)
-        if t >= self.duration:
-            return FlatSample(t, self.waypoints[-1].copy(), z, z, z, z, self.yaw, 0.0, 0.0)
-        t = max(t, 0.0)
-        i = min(int(np.searchsorted(self.starts, t, side="right")) - 1, len(self.lengths) - 1)
-        s, v, a, j, sn = self._along(i, t - self.starts[i])
-        d = self.directions[i]
-        return FlatSample(t, self.waypoints[i] + s * d, v * d, a * d, j * d, sn * d, self.yaw, 0.0, 0.0)
+    def sample(self, t: float | np.ndarray) -> FlatSample:
+        times, scalar = as_times(t)
+        clamped = np.clip(times, 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.starts, clamped, side="right") - 1, 0, len(self.lengths) - 1)
+        along = self._along(i, clamped - self.starts[i])  # (5, N)
+        d = self.directions[i]  # (N, 3)
+        derivs = along[:, :, None] * d[None, :, :]
+        derivs[0] += self.waypoints[i]
+        derivs = rest_after_end(times, self.duration, derivs, self.waypoints[-1])
+        return flat_sample(times, derivs, self.yaw, scalar)

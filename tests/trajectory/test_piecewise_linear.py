@@ -28,10 +28,10 @@ def test_rest_at_start_end_and_waypoints():
 
 def test_peak_acceleration_and_speed_ratios_from_samples():
     t = np.linspace(0, TRAJ.duration, 200_001)
-    samples = [TRAJ.sample(x) for x in t]
-    acc = np.array([np.linalg.norm(s.acc) for s in samples])
+    samples = TRAJ.sample(t)
+    acc = np.linalg.norm(samples.acc, axis=1)
     assert acc.max() == pytest.approx(512 / 405 * TRAJ.a_max, rel=1e-6)  # ERRATA 13
-    speed = np.array([np.linalg.norm(s.vel) for s in samples])
+    speed = np.linalg.norm(samples.vel, axis=1)
     for i, (t0, t1) in enumerate(zip(TRAJ.starts[:-1], TRAJ.starts[1:])):
         on = (t >= t0) & (t <= t1)
         mean = TRAJ.lengths[i] / TRAJ.segment_times[i]
@@ -68,3 +68,31 @@ def test_c4_at_every_junction():
 def test_bad_input_is_refused(waypoints, time, match):
     with pytest.raises(ValueError, match=match):
         PiecewiseLinear(waypoints, time)
+
+
+def test_vectorized_sampling_matches_scalar_sampling():
+    t = np.concatenate([[-1.0], np.linspace(0, TRAJ.duration, 97), [TRAJ.duration + 3.0]])
+    many = TRAJ.sample(t)
+    assert many.pos.shape == (len(t), 3) and many.yaw.shape == (len(t),)
+    for k, x in enumerate(t):
+        one = TRAJ.sample(x)
+        for f in ("pos", "vel", "acc", "jerk", "snap"):
+            assert np.array_equal(getattr(many, f)[k], getattr(one, f))
+        assert many.yaw[k] == one.yaw and one.t == x
+
+
+def test_holds_the_first_point_before_start_and_hovers_after_end():
+    before, after = TRAJ.sample(-2.0), TRAJ.sample(TRAJ.duration + 5.0)
+    assert np.array_equal(before.pos, WAYPOINTS[0]) and np.array_equal(after.pos, WAYPOINTS[-1])
+    for s in (before, after):
+        assert not np.any([s.vel, s.acc, s.jerk, s.snap])
+
+
+@pytest.mark.parametrize("bad, match", [
+    ([[0, 0, 1]], "at least two"),
+    ([[0, 0, 1], [1, 0, 1], [1, 0, 1]], "waypoints 2 and 3 are the same point"),
+    ([[0, 0, 1], [np.nan, 0, 1]], "finite"),
+])
+def test_bad_waypoints_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        PiecewiseLinear(bad, 10.0)
