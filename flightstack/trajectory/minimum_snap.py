@@ -1,0 +1,226 @@
+"""Minimum-snap trajectory through waypoints without stopping (Mellinger and Kumar 2011).
+
+The closed, unconstrained form of Richter, Bry and Roy, "Polynomial trajectory planning
+for aggressive quadrotor flight in dense indoor environments" (ISRR 2013), section 3.
+
+Per axis, segment i (waypoint i to i+1, duration T_i) is a degree-9 polynomial in the
+normalized local time u = tau / T_i in [0, 1], so the n-th time derivative is T_i^-n
+times the n-th u-derivative::
+
+    p_i(tau) = sum_{k=0..9} c_ik u^k
+
+* **Variables.** d_i (10,): the time derivatives of orders 0..4 of segment i at tau = 0,
+  then at tau = T_i. The derivatives at the knots are split into fixed d_F (position at
+  every waypoint; orders 1..4 zero at the first and last: rest to rest) and free d_P
+  (orders 1..4 at the interior waypoints).
+* **A** (the square mapping): d_i = A_i c_i with A_i = S_i A_0, S_i = diag(T_i^-n),
+  A_0[n, k] = d^n u^k / du^n at u = 0 (rows 0..4) and u = 1 (rows 5..9).
+* **Q**: J_i = int_0^T_i (d^4 p_i / dt^4)^2 dt = c_i^T Q_i c_i, with
+  Q_i[j, k] = T_i^-7 j!/(j-4)! k!/(k-4)! / (j + k - 7) for j, k >= 4 (else 0).
+  Hence A_i^-T Q_i A_i^-1 = T_i^(n_a + n_b - 7) H_0[a, b], H_0 = A_0^-T Q_0 A_0^-1,
+  where n_a is the derivative order of entry a of d_i.
+* **C**: the stacked segment derivatives are d = C^T [d_F; d_P]. Each knot's
+  derivatives are shared by the two adjoining segments, so the result is C4 at every knot.
+* **R** = C A^-T Q A^-1 C^T (A, Q block diagonal over the segments), partitioned as
+  [[R_FF, R_FP], [R_PF, R_PP]]. The cost is J = [d_F; d_P]^T R [d_F; d_P]; setting
+  dJ / dd_P = 0 gives::
+
+      d_P* = -R_PP^-1 R_FP^T d_F
+
+R_PP is symmetric positive definite: with d_F = 0, J = 0 forces every segment to be a
+cubic that starts at rest at 0, hence zero. The three axes share R, so one Cholesky
+solve takes a 3-column right-hand side, after a symmetric Jacobi scaling (the diagonal
+of R spans T_i^-5 .. T_i). The coefficients then follow as c_i = A_0^-1 S_i^-1 d_i.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+
+from flightstack.messages import FlatSample
+from flightstack.trajectory.base import (
+    YawProfile,
+    as_times,
+    flat_sample,
+    rest_after_end,
+    validated_waypoints,
+)
+from flightstack.trajectory.yaw import ConstantYaw
+
+N_COEFFS = 10
+"""coefficients per segment and axis (degree 9)"""
+N_ORDERS = 5
+"""derivative orders 0..4 (position .. snap) fixed at each end of a segment"""
+
+
+def _falling(k: int, n: int) -> float:
+    """k! / (k - n)!: the factor of d^n u^k / du^n (0 for n > k)."""
+    return float(math.perm(k, n)) if n <= k else 0.0
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+_ORDER = _frozen(np.tile(np.arange(N_ORDERS), 2))
+"""derivative order of each entry of a segment's endpoint derivatives d_i"""
+
+
+def _unit_matrices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A_0^-1, Q_0, D, H_0) for T = 1; D[n] maps coefficients c to those of d^n p / du^n."""
+    k = range(N_COEFFS)
+    a0 = np.array([[_falling(j, n) * (j == n) for j in k] for n in range(N_ORDERS)]
+                  + [[_falling(j, n) for j in k] for n in range(N_ORDERS)])
+    q0 = np.array([[_falling(i, 4) * _falling(j, 4) / (i + j - 7) if i >= 4 and j >= 4 else 0.0
+                    for j in k] for i in k])
+    d = np.zeros((N_ORDERS, N_COEFFS, N_COEFFS))
+    for n in range(N_ORDERS):
+        for j in range(N_COEFFS - n):
+            d[n, j, j + n] = _falling(j + n, n)
+    # A_0^-1 diag(n!) is an integer matrix (Hermite blend coefficients): round off the solver's error
+    fact = np.array([math.factorial(int(n)) for n in _ORDER], dtype=float)
+    a0_inv = np.round(np.linalg.inv(a0) * fact) / fact
+    h0 = a0_inv.T @ q0 @ a0_inv
+    return a0_inv, q0, d, (h0 + h0.T) / 2
+
+
+_A0_INV, _Q0, _D, _H0 = (_frozen(m) for m in _unit_matrices())
+
+
+class MinimumSnap:
+    """C4 minimum-snap polynomials through ``waypoints`` (M, 3) with ``segment_times_s`` (M-1,).
+
+    Rests at the first and the last waypoint; passes the interior ones without stopping.
+    """
+
+    def __init__(self, waypoints, segment_times_s, yaw: YawProfile | None = None):
+        pts = validated_waypoints(waypoints).copy()
+        times = np.array(segment_times_s, dtype=float)
+        if times.shape != (len(pts) - 1,):
+            raise ValueError(f"need {len(pts) - 1} segment times for {len(pts)} waypoints, got shape {times.shape}")
+        if not np.all(np.isfinite(times)):
+            raise ValueError("segment times must be finite")
+        if np.any(times <= 0):
+            i = int(np.flatnonzero(times <= 0)[0])
+            raise ValueError(f"segment times must be positive, segment {i + 1} has {float(times[i])!r} s")
+
+        self._setup(pts, times, yaw)
+        knots = self._knot_derivatives()  # (M, 5, 3)
+        d_seg = np.concatenate([knots[:-1], knots[1:]], axis=1)  # (M-1, 10, 3): d_i
+        d_unit = d_seg * times[:, None, None] ** _ORDER[None, :, None]  # S_i^-1 d_i
+        self._set_coefficients(np.einsum("kj,ija->ika", _A0_INV, d_unit), d_seg)  # c_i, (M-1, 10, 3)
+
+    def _setup(self, pts: np.ndarray, times: np.ndarray, yaw: YawProfile | None) -> None:
+        self.waypoints = _frozen(pts)
+        """waypoints [m], world ENU, (M, 3)"""
+        self.segment_times = _frozen(times)
+        """duration of each segment [s], (M-1,)"""
+        self.starts = _frozen(np.concatenate([[0.0], np.cumsum(times)]))
+        """time of arrival at each waypoint [s], (M,)"""
+        self.duration = float(self.starts[-1])
+        self.yaw: YawProfile = ConstantYaw(0.0) if yaw is None else yaw
+
+    def _set_coefficients(self, coeffs: np.ndarray, endpoint_derivs: np.ndarray) -> None:
+        self._coeffs = _frozen(coeffs)
+        self._endpoint_derivs = _frozen(endpoint_derivs)
+        # coefficients in u of each time derivative, (5, M-1, 10, 3), zero padded
+        self._deriv_coeffs = _frozen(np.einsum("nkj,ija->nika", _D, coeffs) / (
+            self.segment_times[None, :, None, None] ** np.arange(N_ORDERS)[:, None, None, None]))
+
+    def _knot_derivatives(self) -> np.ndarray:
+        """Derivatives of orders 0..4 at every waypoint, (M, 5, 3): d_F given, d_P solved."""
+        m = len(self.waypoints)
+        # R over all knot derivatives, index 5 * knot + order: segment i couples 5i .. 5i + 9
+        r_all = np.zeros((N_ORDERS * m, N_ORDERS * m))
+        for i, t_i in enumerate(self.segment_times):
+            block = slice(N_ORDERS * i, N_ORDERS * (i + 2))
+            r_all[block, block] += t_i ** (_ORDER[:, None] + _ORDER[None, :] - 7.0) * _H0
+        d = np.zeros((m, N_ORDERS, 3))
+        d[:, 0, :] = self.waypoints
+        d = d.reshape(N_ORDERS * m, 3)
+        free = np.zeros((m, N_ORDERS), dtype=bool)
+        free[1:-1, 1:] = True
+        free = free.ravel()
+        if np.any(free):
+            r_pp = r_all[np.ix_(free, free)]
+            r_pf = r_all[np.ix_(free, ~free)]  # = R_FP^T
+            s = 1.0 / np.sqrt(np.diag(r_pp))
+            y = scipy.linalg.solve(s[:, None] * r_pp * s[None, :], -s[:, None] * (r_pf @ d[~free]),
+                                   assume_a="pos")
+            d[free] = s[:, None] * y
+        return d.reshape(m, N_ORDERS, 3)
+
+    def sample(self, t: float | np.ndarray) -> FlatSample:
+        times, scalar = as_times(t)
+        tc = np.clip(times, 0.0, self.duration)  # before 0: hold the start (at rest)
+        i = np.clip(np.searchsorted(self.starts, tc, side="right") - 1, 0, len(self.segment_times) - 1)
+        u = (tc - self.starts[i]) / self.segment_times[i]
+        derivs = np.empty((N_ORDERS, len(times), 3))
+        for n in range(N_ORDERS):
+            c = np.moveaxis(self._deriv_coeffs[n, i, : N_COEFFS - n], 1, 0)  # (10 - n, N, 3)
+            derivs[n] = np.polynomial.polynomial.polyval(u[:, None], c, tensor=False)
+        derivs = rest_after_end(times, self.duration, derivs, self.waypoints[-1])
+        return flat_sample(times, derivs, self.yaw, scalar)
+
+    def scaled(self, factor: float, yaw: YawProfile | None = None) -> MinimumSnap:
+        """The same waypoints with every segment time multiplied by ``factor`` (and this yaw, or ``yaw``).
+
+        The optimum is p(t / factor): in the normalized time u the coefficients do not change,
+        so nothing is solved again; velocities scale by 1/factor, snap by 1/factor^4.
+        """
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"time scale factor must be positive and finite, got {factor!r}")
+        out = object.__new__(MinimumSnap)
+        out._setup(self.waypoints, self.segment_times * factor, self.yaw if yaw is None else yaw)
+        out._set_coefficients(self._coeffs, self._endpoint_derivs / factor ** _ORDER[None, :, None])
+        return out
+
+    def snap_cost(self) -> float:
+        """int_0^duration |d^4 p / dt^4|^2 dt [m^2 / s^7], summed over the three axes."""
+        per_segment = np.einsum("ija,jk,ika->i", self._coeffs, _Q0, self._coeffs)
+        return float(np.sum(per_segment / self.segment_times**7))
+
+    def snap_cost_gradient(self) -> np.ndarray:
+        """dJ/dT_i [m^2 / s^8] for each segment time, (M-1,).
+
+        J = sum_i d_i^T (T_i^(n_a + n_b - 7) H_0) d_i at the optimal d_P; by the envelope
+        theorem (dJ/dd_P = 0 there, d_F does not depend on T) only the explicit T_i enters:
+        dJ/dT_i = d_i^T ((n_a + n_b - 7) T_i^(n_a + n_b - 8) H_0) d_i.
+        """
+        power = _ORDER[:, None] + _ORDER[None, :] - 7.0
+        t = self.segment_times[:, None, None]
+        blocks = power * t ** (power - 1.0) * _H0  # (M-1, 10, 10)
+        return np.einsum("iaj,iab,ibj->i", self._endpoint_derivs, blocks, self._endpoint_derivs)
+
+
+def allocate_times(waypoints, total_time_s: float, initial=None) -> np.ndarray:
+    """Segment times summing to ``total_time_s`` that minimize the snap cost (Mellinger and Kumar 2011).
+
+    Under a common scaling T -> a T the cost scales as a^-7, so J(T) (sum T)^7 depends on the
+    ratios only; it is minimized over log-times by L-BFGS with the analytic gradient, starting
+    from ``initial`` (default: proportional to segment length, a constant speed), then scaled.
+    """
+    pts = validated_waypoints(waypoints)
+    lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    start = lengths / lengths.sum() if initial is None else np.asarray(initial, float) / np.sum(initial)
+    if len(lengths) == 1:
+        return np.array([float(total_time_s)])
+
+    def cost(x: np.ndarray) -> tuple[float, np.ndarray]:
+        times = np.exp(x)
+        total = times.sum()
+        traj = MinimumSnap(pts, times)
+        j = traj.snap_cost()
+        f = j * total**7
+        grad = (traj.snap_cost_gradient() * total**7 + 7.0 * j * total**6) * times
+        return math.log(f), grad / f  # log keeps the scale of f out of the line search
+
+    x0 = np.log(start)
+    result = scipy.optimize.minimize(cost, x0, jac=True, method="L-BFGS-B", options={"maxiter": 200})
+    times = np.exp(result.x)
+    return times * (total_time_s / times.sum())
