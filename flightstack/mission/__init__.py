@@ -1,0 +1,1 @@
+"""Missions: waypoint files and the named scenarios; later the mission logic."""
