@@ -1,6 +1,11 @@
 """``flightstack`` command line: the vehicle's tools. Subcommands grow with the stack.
 
     flightstack params [--config FILE] [--json] [--toml]
+    flightstack plan WAYPOINTS [--planner spline|linear|minsnap] [--time T | --speed V] [--cubic]
+                     [--home LAT,LON,ALT] [--tilt-max DEG] [--rotor-margin F] [--config FILE]
+                     [--json] [--plot FILE.png]
+
+Exit status: 0 done (``plan``: feasible), 1 infeasible or refused, 2 bad input.
 """
 
 from __future__ import annotations
@@ -10,7 +15,16 @@ import json
 import sys
 
 from flightstack import __version__
-from flightstack.params import ParamError, VehicleParams, field_info, load_vehicle_params, to_toml
+from flightstack.params import (
+    ParamError,
+    VehicleParams,
+    field_info,
+    load_vehicle_params,
+    to_toml,
+)
+
+EXIT_INFEASIBLE = 1
+EXIT_BAD_INPUT = 2
 
 
 def _params(args: argparse.Namespace) -> int:
@@ -36,6 +50,73 @@ def _params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(args: argparse.Namespace) -> int:
+    # imported here: planning pulls in scipy and mavwp, which `flightstack params` does not need
+    from flightstack.mission.scenarios import SCENARIOS, load_scenario
+    from flightstack.mission.wpl import WaypointFileError, load_waypoints, parse_home
+    from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
+    from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+
+    def fail(message: str, status: int = EXIT_BAD_INPUT) -> int:
+        print(f"flightstack plan: {message}", file=sys.stderr)
+        return status
+
+    try:
+        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        limits = Limits(tilt_max_deg=args.tilt_max, rotor_margin=args.rotor_margin)
+        home = parse_home(args.home) if args.home else None
+        planner, time_s, speed = args.planner, args.time, args.speed
+        if args.waypoints in SCENARIOS:
+            scenario, wps = load_scenario(args.waypoints)
+            if planner is None:  # the scenario's own way of flying, unless told otherwise
+                planner = scenario.planner
+                if time_s is None and speed is None:
+                    time_s, speed = scenario.time_s, scenario.speed_m_s
+        else:
+            wps = load_waypoints(args.waypoints, home=home)
+        planner = planner or "spline"
+        result = plan(planner, wps.positions, params, limits, time_s=time_s, speed_m_s=speed,
+                      yaws_rad=wps.yaws, cubic=args.cubic)
+    except InfeasibleRequest as exc:
+        if args.json:
+            print(json.dumps({**exc.report.summary(), "shortest_feasible_time_s": exc.shortest_time_s,
+                              "error": str(exc)}, indent=2))
+        return fail(f"refused: {exc}", EXIT_INFEASIBLE)
+    except NoFeasiblePlan as exc:
+        return fail(str(exc), EXIT_INFEASIBLE)
+    except (ParamError, WaypointFileError, ValueError) as exc:
+        return fail(str(exc))
+
+    report = result.report
+    if args.plot:
+        from flightstack.trajectory.plot import plot_plan
+
+        title = f"{wps.source}: {len(wps)} waypoints"
+        plot_plan(result, wps.positions, FeasibilityChecker(params, limits), args.plot, title)
+    if args.json:
+        print(json.dumps({**report.summary(), "planner": planner,
+                          "shortest_feasible_time_s": result.shortest_time_s}, indent=2))
+    else:
+        kind = {"spline": " (thesis cubic, C2)" if args.cubic else " (quintic, C4)"}.get(planner, "")
+        print(f"Plan: {planner}{kind} through {len(wps)} waypoints of {wps.source}")
+        rows = [
+            ("duration", f"{report.duration_s:.2f} s"),
+            ("path length", f"{report.length_m:.2f} m"),
+            ("peak speed", f"{report.peak_speed_m_s:.2f} m/s"),
+            ("peak acceleration", f"{report.peak_accel_m_s2:.2f} m/s^2"),
+            ("peak tilt", f"{report.peak_tilt_deg:.1f} deg (limit {limits.tilt_max_deg:g})"),
+            ("rotor speeds", f"{report.rotor_speed_min_rad_s:.1f} .. {report.rotor_speed_max_rad_s:.1f} rad/s"),
+            ("feasible", f"{'yes' if report.feasible else 'NO'}: {report.worst.describe()}"),
+        ]
+        if result.shortest_time_s is not None:
+            rows.append(("shortest feasible", f"{result.shortest_time_s:.2f} s"))
+        if args.plot:
+            rows.append(("figure", args.plot))
+        for name, value in rows:
+            print(f"  {name:<18} {value}")
+    return 0 if report.feasible else EXIT_INFEASIBLE
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flightstack", description="The vehicle side of the flight stack.")
     parser.add_argument("--version", action="version", version=f"flightstack {__version__}")
@@ -46,6 +127,26 @@ def build_parser() -> argparse.ArgumentParser:
     fmt.add_argument("--json", action="store_true", help="one JSON object: parameters and derived limits")
     fmt.add_argument("--toml", action="store_true", help="a complete parameter file to start from")
     p.set_defaults(func=_params)
+
+    p = sub.add_parser("plan", help="plan a trajectory through waypoints and check it against the vehicle's limits")
+    p.add_argument("waypoints", metavar="WAYPOINTS",
+                   help="a QGC WPL 110 file, or a scenario name: spiral, linear63")
+    p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
+                   help="default: the scenario's own, else spline")
+    req = p.add_mutually_exclusive_group()
+    req.add_argument("--time", type=float, metavar="T", help="total time [s]; refused if too short")
+    req.add_argument("--speed", type=float, metavar="V",
+                     help="spline: cruise speed [m/s], flown as asked with a verdict; linear, minsnap: mean "
+                          "speed, i.e. time = length / V")
+    p.add_argument("--cubic", action="store_true", help="spline: the thesis's cubic (C2) instead of the C4 quintic")
+    p.add_argument("--home", metavar="LAT,LON,ALT", help="home for global-frame files [deg, deg, m AMSL]")
+    p.add_argument("--tilt-max", type=float, default=45.0, metavar="DEG", help="tilt limit [deg] (default 45)")
+    p.add_argument("--rotor-margin", type=float, default=0.1, metavar="F",
+                   help="fraction of omega_max kept free at both ends of the rotor range (default 0.1)")
+    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (default: the thesis vehicle)")
+    p.add_argument("--json", action="store_true", help="one JSON object with the figures and the verdict")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, speed, tilt, rotor speeds")
+    p.set_defaults(func=_plan)
     return parser
 
 

@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from flightstack.params import VehicleParams
-from sitl.physics import OK, advance, body_derivative, warm_up
 from sitl.environment import Environment, Wind
 from sitl.layout import (
     AUX_CMD,
@@ -28,6 +27,7 @@ from sitl.layout import (
     VEL,
     pack_constants,
 )
+from sitl.physics import OK, advance, body_derivative, warm_up
 
 DEFAULT_GRID = (2e-5, 0.1, 1e-3)
 """Default sub-step grid (h_min [s], growth, h_max [s]); see sitl/physics.py and docs/results.md."""

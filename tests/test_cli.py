@@ -43,3 +43,52 @@ def test_console_scripts_are_installed(command):
     assert exe, f"{command} is not installed (pip install -e '.[test]')"
     proc = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=TIMEOUT_S)
     assert proc.returncode == 0 and "usage" in proc.stdout
+
+
+PLAN_KEYS = {"duration_s", "length_m", "peak_speed_m_s", "peak_accel_m_s2", "peak_tilt_deg",
+             "rotor_speed_min_rad_s", "rotor_speed_max_rad_s", "feasible"}
+
+
+def test_plan_a_scenario_prints_the_figures_as_json_and_a_plot(tmp_path):
+    png = tmp_path / "plan.png"
+    proc = run("flightstack", "plan", "linear63", "--json", "--plot", str(png))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert PLAN_KEYS <= out.keys() and out["feasible"] is True
+    assert out["duration_s"] == pytest.approx(25.0) and out["length_m"] == pytest.approx(63.41, abs=5e-3)
+    assert round(out["peak_speed_m_s"], 2) == 8.29  # the thesis's figure for this path in 25 s
+    assert png.stat().st_size > 10_000
+
+
+def test_plan_a_file_with_each_planner(tmp_path):
+    wp = tmp_path / "square.waypoints"
+    rows = [(0, 0, 1), (4, 0, 1), (4, 4, 2), (0, 4, 2)]
+    wp.write_text("QGC WPL 110\n" + "".join(
+        f"{i}\t0\t4\t16\t0\t0\t0\tnan\t{x}\t{y}\t{z}\t1\n" for i, (x, y, z) in enumerate(rows)))
+    for planner in ("spline", "linear", "minsnap"):
+        proc = run("flightstack", "plan", str(wp), "--planner", planner)
+        assert proc.returncode == 0, proc.stderr
+        assert "feasible           yes" in proc.stdout and "duration" in proc.stdout
+
+
+def test_plan_refuses_a_time_too_short_with_the_shortest_feasible_time():
+    proc = run("flightstack", "plan", "linear63", "--planner", "linear", "--time", "10")
+    assert proc.returncode == 1
+    assert "too short" in proc.stderr and "shortest feasible time is" in proc.stderr
+
+
+@pytest.mark.parametrize("content, message", [
+    (None, "no such"),
+    (b"\xff\xfe\x00garbage", "UTF-8"),
+    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "two"),
+    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n1\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "same"),
+    (b"not a mission\n", "header"),
+])
+def test_plan_bad_files_get_a_clear_error(tmp_path, content, message):
+    path = tmp_path / "bad.waypoints"
+    if content is not None:
+        path.write_bytes(content)
+    proc = run("flightstack", "plan", str(path))
+    assert proc.returncode == 2, proc.stdout
+    assert "bad.waypoints" in proc.stderr and message.lower() in proc.stderr.lower(), proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -6,9 +6,9 @@ from hypothesis import strategies as st
 from flightstack.model.attitude import quat_from_euler
 from flightstack.model.mixer import Mixer
 from flightstack.params import VehicleParams
-from sitl.physics import body_derivative, plant_wrench
 from sitl.environment import Environment
 from sitl.layout import pack_constants
+from sitl.physics import body_derivative, plant_wrench
 
 P = VehicleParams()
 CONSTS = pack_constants(P, Environment(), (2e-5, 0.1, 1e-3))

@@ -1,0 +1,109 @@
+"""Planners against the feasibility limits: searches find the boundary, requests get verdicts."""
+
+import numpy as np
+import pytest
+
+from flightstack.mission.scenarios import load_scenario
+from flightstack.params import VehicleParams
+from flightstack.trajectory.feasibility import FeasibilityChecker
+from flightstack.trajectory.piecewise_linear import PiecewiseLinear
+from flightstack.trajectory.planning import REL_TOL, InfeasibleRequest, plan
+
+P = VehicleParams()
+CHECK = FeasibilityChecker(P)
+LINEAR63 = load_scenario("linear63")[1].positions
+SHORT = np.array([[0, 0, 1], [4, 0, 1.5], [5, 3, 2], [2, 5, 1.5]], float)
+
+
+@pytest.fixture(scope="module")
+def linear63_plans():
+    return {name: plan(name, LINEAR63, P) for name in ("linear", "minsnap")}
+
+
+def test_linear_flies_the_time_asked_and_reproduces_the_thesis_peak_speeds():
+    for total, thesis_peak in ((25.0, 8.29), (40.0, 5.18)):
+        result = plan("linear", LINEAR63, P, time_s=total)
+        assert result.trajectory.duration == pytest.approx(total, rel=1e-12)
+        t = np.linspace(0, total, 200_001)
+        peak = np.linalg.norm(result.trajectory.sample(t).vel, axis=1).max()
+        assert round(peak, 2) == thesis_peak and result.report.feasible
+
+
+def test_linear_refuses_a_time_too_short_and_names_the_shortest(linear63_plans):
+    shortest = linear63_plans["linear"].shortest_time_s
+    with pytest.raises(InfeasibleRequest, match=f"shortest feasible time is {shortest:.4g} s") as info:
+        plan("linear", LINEAR63, P, time_s=0.8 * shortest)
+    assert info.value.shortest_time_s == shortest and not info.value.report.feasible
+    assert info.value.report.worst.describe() in str(info.value)  # the limit is named, with where and how much
+    assert plan("linear", LINEAR63, P, time_s=shortest).report.feasible  # what it says can be flown
+    assert not CHECK.check(PiecewiseLinear(LINEAR63, shortest * (1 - 5 * REL_TOL))).feasible  # at the boundary
+
+
+def test_minimum_snap_flies_linear63_at_least_30_percent_faster(linear63_plans):
+    linear, minsnap = linear63_plans["linear"], linear63_plans["minsnap"]
+    assert linear.report.feasible and minsnap.report.feasible
+    assert minsnap.report.duration_s <= 0.7 * linear.report.duration_s
+    # it passes every waypoint, at the times its allocation gives
+    traj = minsnap.trajectory
+    assert np.allclose(traj.sample(traj.starts).pos, LINEAR63, atol=1e-9)
+
+
+def test_minimum_snap_refuses_a_time_too_short(linear63_plans):
+    shortest = linear63_plans["minsnap"].shortest_time_s
+    with pytest.raises(InfeasibleRequest, match="too short"):
+        plan("minsnap", LINEAR63, P, time_s=0.7 * shortest)
+    slow = plan("minsnap", LINEAR63, P, time_s=2 * shortest)
+    assert slow.trajectory.duration == pytest.approx(2 * shortest) and slow.report.feasible
+
+
+def test_spline_finds_the_fastest_feasible_cruise_and_ramp():
+    fast = plan("spline", SHORT, P)
+    profile = fast.trajectory.profile
+    assert fast.report.feasible
+    assert fast.report.peak_speed_m_s == pytest.approx(profile.v_max, rel=1e-9)
+    # a little faster is over the limit, and it says which
+    over = plan("spline", SHORT, P, speed_m_s=profile.v_max * (1 + 10 * REL_TOL))
+    assert not over.report.feasible and over.report.worst.utilization > 1.0
+    assert over.report.worst.kind in ("tilt", "rotor_speed_high", "rotor_speed_low", "thrust_high", "thrust_low")
+
+
+def test_spline_at_a_fixed_speed_flies_it_and_gives_a_verdict():
+    slow = plan("spline", SHORT, P, speed_m_s=1.0)
+    assert slow.report.feasible and slow.report.peak_speed_m_s == pytest.approx(1.0, rel=1e-9)
+    reckless = plan("spline", SHORT, P, speed_m_s=15.0)
+    assert not reckless.report.feasible and reckless.report.peak_speed_m_s == pytest.approx(15.0, rel=1e-9)
+    assert "above the limit" in reckless.report.worst.describe() or "below the limit" in reckless.report.worst.describe()
+
+
+def test_spline_at_a_fixed_time():
+    fastest = plan("spline", SHORT, P)
+    asked = 1.5 * fastest.shortest_time_s
+    timed = plan("spline", SHORT, P, time_s=asked)
+    assert timed.trajectory.duration == pytest.approx(asked, rel=1e-9) and timed.report.feasible
+    assert timed.trajectory.profile.v_max < fastest.trajectory.profile.v_max
+    with pytest.raises(InfeasibleRequest, match=f"takes {fastest.shortest_time_s:.4g} s"):
+        plan("spline", SHORT, P, time_s=0.8 * fastest.shortest_time_s)
+
+
+def test_the_thesis_cubic_is_offered():
+    cubic = plan("spline", SHORT, P, cubic=True)
+    assert cubic.trajectory.path.degree == 3 and cubic.report.feasible
+
+
+def test_waypoint_yaws_are_flown():
+    yaws = np.array([0.0, np.nan, 1.0, -0.5])
+    result = plan("linear", SHORT, P, time_s=20.0, yaws_rad=yaws)
+    psi = result.trajectory.sample(result.trajectory.starts).yaw
+    assert np.allclose(psi, [0.0, 0.0, 1.0, -0.5])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"planner": "bogus"}, "unknown planner"),
+    ({"time_s": 5.0, "speed_m_s": 2.0}, "not both"),
+    ({"time_s": -1.0}, "positive"),
+    ({"speed_m_s": float("nan")}, "positive"),
+])
+def test_bad_requests_are_refused(kwargs, match):
+    planner = kwargs.pop("planner", "linear")
+    with pytest.raises(ValueError, match=match):
+        plan(planner, SHORT, P, **kwargs)
