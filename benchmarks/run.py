@@ -12,12 +12,17 @@ Rows:
 * rigid-body derivative, three ways: compiled (timed inside a compiled loop, so without
   call overhead), the same plain-float code interpreted, and written with numpy
   3-vector operations: the alternatives the plant's implementation was chosen from;
-* flatness map, trajectory sample and mixer: one call each.
+* flatness map, trajectory sample and mixer: one call each;
+* planning: ``plan(...)`` for the ``spiral`` scenario (129 waypoints) and for a seeded
+  50-waypoint random walk, with each planner at its fastest feasible plan (the searches
+  included), best of three; then one ``sample(t)`` call on each planned trajectory, and
+  the cost per time of a vectorized call with 10 000 times.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -92,6 +97,43 @@ def model_rows() -> dict[str, float]:
     }
 
 
+def random_walk_waypoints(n: int = 50, seed: int = 0) -> np.ndarray:
+    """A seeded 3D walk: n waypoints 2..6 m apart, turning freely, z kept in [1, 10] m."""
+    rng = np.random.default_rng(seed)
+    pts = [np.array([0.0, 0.0, 2.0])]
+    for _ in range(n - 1):
+        d = rng.normal(size=3) * [1.0, 1.0, 0.3]
+        step = pts[-1] + d / np.linalg.norm(d) * rng.uniform(2.0, 6.0)
+        step[2] = 1.0 + abs((step[2] - 1.0 + 9.0) % 18.0 - 9.0)  # reflect into [1, 10]
+        pts.append(step)
+    return np.array(pts)
+
+
+def planning_rows(repeat: int) -> dict[str, float]:
+    from flightstack.mission.scenarios import load_scenario
+    from flightstack.params import VehicleParams
+    from flightstack.trajectory.planning import PLANNERS, plan
+
+    p = VehicleParams()
+    paths = {"spiral": load_scenario("spiral")[1].positions, "walk50": random_walk_waypoints()}
+    rows: dict[str, float] = {}
+    many = None
+    for path_name, pts in paths.items():
+        for planner in PLANNERS:
+            runs = []
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                result = plan(planner, pts, p)
+                runs.append(time.perf_counter() - t0)
+            rows[f"plan_{planner}_{path_name}_s"] = min(runs)
+            if path_name == "spiral":
+                traj = result.trajectory
+                rows[f"sample_{planner}_us"] = _median_us(lambda traj=traj: traj.sample(0.37 * traj.duration), 500)
+                many = np.linspace(0.0, traj.duration, 10_000)
+                rows[f"sample_many_{planner}_us"] = _median_us(lambda traj=traj: traj.sample(many), 3) / len(many)
+    return rows
+
+
 def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
     """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
     f = k * omega**2
@@ -160,6 +202,12 @@ ROWS = [
     ("flatness map evaluation", "flatness_us", "us"),
     ("trajectory sample (analytic sinusoid)", "trajectory_sample_us", "us"),
     ("mixer allocation (prioritized, saturating)", "mixer_allocate_us", "us"),
+    *[(f"plan {path}, {planner} (fastest feasible)", f"plan_{planner}_{path}_s", "s")
+      for path, planner in itertools.product(("spiral", "walk50"), ("spline", "linear", "minsnap"))],
+    *[(f"trajectory sample, {planner} on spiral, one time", f"sample_{planner}_us", "us")
+      for planner in ("spline", "linear", "minsnap")],
+    *[(f"trajectory sample, {planner} on spiral, per time of 10 000", f"sample_many_{planner}_us", "us")
+      for planner in ("spline", "linear", "minsnap")],
 ]
 
 
@@ -169,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
-    results = {**plant_rows(steps), **body_derivative_rows(), **model_rows()}
+    results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3)}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))

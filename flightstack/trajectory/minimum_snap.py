@@ -28,9 +28,9 @@ times the n-th u-derivative::
       d_P* = -R_PP^-1 R_FP^T d_F
 
 R_PP is symmetric positive definite: with d_F = 0, J = 0 forces every segment to be a
-cubic that starts at rest at 0, hence zero. The three axes share R, so one Cholesky
-solve takes a 3-column right-hand side, after a symmetric Jacobi scaling (the diagonal
-of R spans T_i^-5 .. T_i). The coefficients then follow as c_i = A_0^-1 S_i^-1 d_i.
+cubic that starts at rest at 0, hence zero. It is banded (each segment couples only its
+two knots), so one banded Cholesky solve with a 3-column right-hand side serves all three
+axes, after a symmetric Jacobi scaling (the diagonal of R spans T_i^-5 .. T_i). The coefficients then follow as c_i = A_0^-1 S_i^-1 d_i.
 """
 
 from __future__ import annotations
@@ -133,26 +133,41 @@ class MinimumSnap:
             self.segment_times[None, :, None, None] ** np.arange(N_ORDERS)[:, None, None, None]))
 
     def _knot_derivatives(self) -> np.ndarray:
-        """Derivatives of orders 0..4 at every waypoint, (M, 5, 3): d_F given, d_P solved."""
+        """Derivatives of orders 0..4 at every waypoint, (M, 5, 3): d_F given, d_P solved.
+
+        R is assembled straight into the banded storage of R_PP (segment i couples the knot
+        derivatives 5i .. 5i + 9, so R_PP has at most 7 sub-diagonals) and solved by a banded
+        Cholesky factorization: linear in the number of waypoints.
+        """
         m = len(self.waypoints)
-        # R over all knot derivatives, index 5 * knot + order: segment i couples 5i .. 5i + 9
-        r_all = np.zeros((N_ORDERS * m, N_ORDERS * m))
-        for i, t_i in enumerate(self.segment_times):
-            block = slice(N_ORDERS * i, N_ORDERS * (i + 2))
-            r_all[block, block] += t_i ** (_ORDER[:, None] + _ORDER[None, :] - 7.0) * _H0
         d = np.zeros((m, N_ORDERS, 3))
         d[:, 0, :] = self.waypoints
         d = d.reshape(N_ORDERS * m, 3)
         free = np.zeros((m, N_ORDERS), dtype=bool)
         free[1:-1, 1:] = True
         free = free.ravel()
-        if np.any(free):
-            r_pp = r_all[np.ix_(free, free)]
-            r_pf = r_all[np.ix_(free, ~free)]  # = R_FP^T
-            s = 1.0 / np.sqrt(np.diag(r_pp))
-            y = scipy.linalg.solve(s[:, None] * r_pp * s[None, :], -s[:, None] * (r_pf @ d[~free]),
-                                   assume_a="pos")
-            d[free] = s[:, None] * y
+        if not np.any(free):
+            return d.reshape(m, N_ORDERS, 3)
+        index = np.cumsum(free) - 1  # position of each free derivative in d_P
+        segs = np.arange(len(self.segment_times))[:, None, None]
+        rows = N_ORDERS * segs + np.arange(2 * N_ORDERS)[None, :, None]  # (M-1, 10, 1) global indices
+        cols = N_ORDERS * segs + np.arange(2 * N_ORDERS)[None, None, :]  # (M-1, 1, 10)
+        rows, cols = np.broadcast_arrays(rows, cols)
+        values = self.segment_times[:, None, None] ** (_ORDER[:, None] + _ORDER[None, :] - 7.0) * _H0
+        rows, cols, values = rows.ravel(), cols.ravel(), values.ravel()
+        pp = free[rows] & free[cols] & (rows >= cols)  # lower triangle of R_PP
+        pf = free[rows] & ~free[cols]  # R_PF, for the right-hand side -R_PF d_F
+        fr, fc = index[rows[pp]], index[cols[pp]]
+        band = np.zeros((int((fr - fc).max()) + 1, int(free.sum())))
+        np.add.at(band, (fr - fc, fc), values[pp])
+        rhs = np.zeros((band.shape[1], 3))
+        np.add.at(rhs, index[rows[pf]], -values[pf][:, None] * d[cols[pf]])
+        scale = 1.0 / np.sqrt(band[0])  # symmetric Jacobi scaling: R's diagonal spans T^-5 .. T
+        k = np.arange(band.shape[0])[:, None]
+        j = np.arange(band.shape[1])[None, :]
+        scaled = band * scale[None, :] * scale[np.minimum(j + k, band.shape[1] - 1)]
+        y = scipy.linalg.solveh_banded(scaled, scale[:, None] * rhs, lower=True)
+        d[free] = scale[:, None] * y
         return d.reshape(m, N_ORDERS, 3)
 
     def sample(self, t: float | np.ndarray) -> FlatSample:

@@ -51,8 +51,10 @@ from flightstack.trajectory.yaw import yaw_through
 PLANNERS = ("spline", "linear", "minsnap")
 REL_TOL = 1e-3
 """bisections stop when the bracket is this small relative to its feasible end"""
-CRUISE_GRID_M = 0.05
-"""spline plans are checked at least this densely in arc length at cruise speed [m]"""
+PARAMETER_GRID_M = 0.02
+"""spline plans are checked at this spacing of the spline parameter (chord length) [m]"""
+RAMP_SAMPLES = 201
+"""and at this many equally spaced times on each ramp"""
 SEARCH_RESERVE = 1e-3
 """searches stop this fraction short of the limits, so that a final check on a differently
 placed grid (a peak between samples) does not tip a plan found feasible over its limit"""
@@ -150,27 +152,37 @@ def _plan_total_time(planner, build: Callable[[float], Trajectory], checker, tim
 def _plan_spline(path: SplinePath, checker: FeasibilityChecker, yaw_for, time_s, speed_m_s) -> Plan:
     L = path.length
 
-    def grid(v: float) -> float:
-        return min(checker.limits.grid_s, CRUISE_GRID_M / v)
+    # The check's samples: RAMP_SAMPLES uniform in time on each ramp, and the points every PARAMETER_GRID_M
+    # of the spline parameter (dense in arc length where the path turns sharply), at the times the profile
+    # reaches them. The v_max search at constant speed sees the same points, the t_s search the same ramps,
+    # so the final check repeats exactly what the searches saw.
+    rho = np.linspace(0.0, path.knots[-1], max(2, math.ceil(path.knots[-1] / PARAMETER_GRID_M)) + 1)
+    s_grid = path.arc_length(rho)
+
+    def ramp_times(profile: RampCruise) -> np.ndarray:
+        up = np.linspace(0.0, profile.ramp_time, RAMP_SAMPLES)
+        s = s_grid[(s_grid <= profile.v_max * profile.ramp_time / 2) | (s_grid >= L - profile.v_max * profile.ramp_time / 2)]
+        return np.unique(np.concatenate([up, profile.duration - up, time_at_distance(profile, s)]))
+
+    def check_spline(profile) -> tuple[SplineTrajectory, FeasibilityReport]:
+        trajectory = build(profile)
+        times = np.unique(np.concatenate([ramp_times(profile), time_at_distance(profile, s_grid)]))
+        return trajectory, checker.check(trajectory, times)
 
     def build(profile) -> SplineTrajectory:
         return SplineTrajectory(path, profile, yaw=yaw_for(time_at_distance(profile, path.knot_lengths)))
 
     def full(v: float, ts: float) -> tuple[SplineTrajectory, FeasibilityReport]:
-        trajectory = build(RampCruise(L, v, ts))
-        return trajectory, checker.check(trajectory, check_times(trajectory.duration, grid(v)))
+        return check_spline(RampCruise(L, v, ts))
 
     def cruise(v: float) -> FeasibilityReport:
-        profile = ConstantSpeed(L, v)
-        return checker.check(build(profile), check_times(profile.duration, grid(v)))
+        return checker.check(build(ConstantSpeed(L, v)), s_grid / v)
 
     def ramp_time(v: float, allowed: float) -> float | None:
         """Shortest t_s whose ramps stay within ``allowed`` utilization; None if even L / v does not."""
-        def ok(ts: float) -> bool:
-            duration = L / v + ts
-            t = check_times(duration, grid(v))
-            ramps = t[(t <= ts) | (t >= duration - ts)]  # the cruise between was checked by cruise()
-            return _fits(checker.check(build(RampCruise(L, v, ts)), ramps), allowed)
+        def ok(ts: float) -> bool:  # the cruise between the ramps was checked by cruise()
+            profile = RampCruise(L, v, ts)
+            return _fits(checker.check(build(profile), ramp_times(profile)), allowed)
         t_hi = L / v
         if not ok(t_hi):
             return None

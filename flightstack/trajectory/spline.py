@@ -9,7 +9,7 @@ rho_i = sum_{j<i} |xi_{j+1} - xi_j|. Two kinds:
   knots and snap is impulsive (ERRATA 11). For reproduction.
 
 **Arc length.** s(rho) = int |sp'(rho)| d rho by Gauss-Legendre quadrature (8 nodes on
-each quarter of every knot interval; error below 1e-12 m on the scenario paths), not by
+each 1/32 of every knot interval; error below 1e-12 m on the scenario paths), not by
 chords as in the thesis. Its inverse rho(s) by Newton's method, started from the
 breakpoint table: rho <- rho - (s(rho) - s) / |sp'(rho)|.
 
@@ -41,7 +41,7 @@ from flightstack.trajectory.speed_profile import time_at_distance
 from flightstack.trajectory.yaw import ConstantYaw
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
-_PIECES_PER_INTERVAL = 4
+_PIECES_PER_INTERVAL = 32
 _NEWTON_TOL_M = 1e-12
 _NEWTON_MAX_ITER = 30
 MIN_PARAMETRIC_SPEED = 1e-6

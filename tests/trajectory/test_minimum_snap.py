@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from flightstack.trajectory.minimum_snap import MinimumSnap
+from flightstack.trajectory.minimum_snap import MinimumSnap, allocate_times
 from flightstack.trajectory.yaw import ConstantYaw, WaypointYaw
 
 WAYPOINTS = np.array([[0, 0, 1], [3, 0, 1.5], [4, 3, 2.5], [1, 4, 2], [-1, 1, 1], [0, -1, 1.2]], dtype=float)
@@ -275,3 +275,27 @@ def test_bad_input_is_refused(waypoints, times, match):
 def test_bad_scale_factor_is_refused(factor):
     with pytest.raises(ValueError, match="factor"):
         TRAJ.scaled(factor)
+
+
+def test_snap_cost_gradient_matches_finite_differences():
+    rng = np.random.default_rng(7)
+    pts = rng.normal(size=(6, 3)) * 3
+    times = np.array([1.0, 2.0, 0.7, 1.5, 2.2])
+    grad = MinimumSnap(pts, times).snap_cost_gradient()
+    h = 1e-4  # smaller steps lose to the round-off of two costs ~40 times the difference
+    fd = [(MinimumSnap(pts, times + h * e).snap_cost() - MinimumSnap(pts, times - h * e).snap_cost()) / (2 * h)
+          for e in np.eye(len(times))]
+    assert np.allclose(grad, fd, rtol=1e-5)
+
+
+def test_allocated_times_sum_to_the_total_and_lower_the_cost():
+    pts = np.array([[0, 0, 1], [8, 0, 1], [8.5, 1, 1], [9, 8, 2], [0, 8, 2]], float)
+    times = allocate_times(pts, 10.0)
+    assert times.sum() == pytest.approx(10.0) and np.all(times > 0)
+    lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    constant_speed = MinimumSnap(pts, 10.0 * lengths / lengths.sum())
+    optimal = MinimumSnap(pts, times)
+    assert optimal.snap_cost() < constant_speed.snap_cost()
+    # stationary on the simplex: the gradient is the same for every segment (a Lagrange multiplier)
+    g = optimal.snap_cost_gradient()
+    assert np.ptp(g) < 1e-3 * np.abs(g).max()

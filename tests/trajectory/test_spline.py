@@ -93,7 +93,8 @@ def test_vectorized_sampling_matches_scalar_sampling():
     for k, x in enumerate(t):
         one = QUINTIC.sample(x)
         for f in ("pos", "vel", "acc", "jerk", "snap"):
-            assert np.allclose(getattr(many, f)[k], getattr(one, f), rtol=1e-12, atol=1e-12)
+            # Newton stops when the worst sample of a call has converged: agreement to round-off, not bits
+            assert np.allclose(getattr(many, f)[k], getattr(one, f), rtol=1e-9, atol=1e-9)
 
 
 def test_bad_paths_are_refused():
