@@ -117,7 +117,6 @@ def planning_rows(repeat: int) -> dict[str, float]:
     p = VehicleParams()
     paths = {"spiral": load_scenario("spiral")[1].positions, "walk50": random_walk_waypoints()}
     rows: dict[str, float] = {}
-    many = None
     for path_name, pts in paths.items():
         for planner in PLANNERS:
             runs = []
@@ -130,7 +129,7 @@ def planning_rows(repeat: int) -> dict[str, float]:
                 traj = result.trajectory
                 rows[f"sample_{planner}_us"] = _median_us(lambda traj=traj: traj.sample(0.37 * traj.duration), 500)
                 many = np.linspace(0.0, traj.duration, 10_000)
-                rows[f"sample_many_{planner}_us"] = _median_us(lambda traj=traj: traj.sample(many), 3) / len(many)
+                rows[f"sample_many_{planner}_us"] = _median_us(lambda traj=traj, t=many: traj.sample(t), 3) / len(many)
     return rows
 
 

@@ -57,7 +57,12 @@ def _plan(args: argparse.Namespace) -> int:
     from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
 
-    def fail(message: str, status: int = EXIT_BAD_INPUT) -> int:
+    def fail(message: str, status: int = EXIT_BAD_INPUT, report=None, shortest=None) -> int:
+        if args.json:  # a script asked for JSON: it gets JSON, also when the answer is no
+            out = {**(report.summary() if report is not None else {"feasible": False}), "error": message}
+            if shortest is not None:
+                out["shortest_feasible_time_s"] = shortest
+            print(json.dumps(out, indent=2))
         print(f"flightstack plan: {message}", file=sys.stderr)
         return status
 
@@ -74,28 +79,23 @@ def _plan(args: argparse.Namespace) -> int:
                     time_s, speed = scenario.time_s, scenario.speed_m_s
         else:
             wps = load_waypoints(args.waypoints, home=home)
+        if home is not None and wps.home is None:
+            print(f"flightstack plan: note: --home is not used, {args.waypoints} is in a local frame (or a scenario)",
+                  file=sys.stderr)
         planner = planner or "spline"
         result = plan(planner, wps.positions, params, limits, time_s=time_s, speed_m_s=speed,
                       yaws_rad=wps.yaws, cubic=args.cubic)
     except InfeasibleRequest as exc:
-        if args.json:
-            print(json.dumps({**exc.report.summary(), "shortest_feasible_time_s": exc.shortest_time_s,
-                              "error": str(exc)}, indent=2))
-        return fail(f"refused: {exc}", EXIT_INFEASIBLE)
+        return fail(f"refused: {exc}", EXIT_INFEASIBLE, exc.report, exc.shortest_time_s)
     except NoFeasiblePlan as exc:
         return fail(str(exc), EXIT_INFEASIBLE)
     except (ParamError, WaypointFileError, ValueError) as exc:
         return fail(str(exc))
 
     report = result.report
-    if args.plot:
-        from flightstack.trajectory.plot import plot_plan
-
-        title = f"{wps.source}: {len(wps)} waypoints"
-        plot_plan(result, wps.positions, FeasibilityChecker(params, limits), args.plot, title)
     if args.json:
-        print(json.dumps({**report.summary(), "planner": planner,
-                          "shortest_feasible_time_s": result.shortest_time_s}, indent=2))
+        print(json.dumps({**report.summary(), "planner": planner, "shortest_feasible_time_s": result.shortest_time_s,
+                          "notes": list(result.notes)}, indent=2))
     else:
         kind = {"spline": " (thesis cubic, C2)" if args.cubic else " (quintic, C4)"}.get(planner, "")
         print(f"Plan: {planner}{kind} through {len(wps)} waypoints of {wps.source}")
@@ -110,10 +110,20 @@ def _plan(args: argparse.Namespace) -> int:
         ]
         if result.shortest_time_s is not None:
             rows.append(("shortest feasible", f"{result.shortest_time_s:.2f} s"))
-        if args.plot:
-            rows.append(("figure", args.plot))
+        rows += [("note", note) for note in result.notes]
         for name, value in rows:
             print(f"  {name:<18} {value}")
+    if args.plot:
+        from flightstack.trajectory.plot import plot_plan
+
+        try:
+            plot_plan(result, wps.positions, FeasibilityChecker(params, limits), args.plot,
+                      f"{wps.source}: {len(wps)} waypoints")
+        except (OSError, ValueError) as exc:
+            print(f"flightstack plan: cannot write the plot {args.plot}: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if not args.json:
+            print(f"  {'figure':<18} {args.plot}")
     return 0 if report.feasible else EXIT_INFEASIBLE
 
 

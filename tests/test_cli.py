@@ -92,3 +92,18 @@ def test_plan_bad_files_get_a_clear_error(tmp_path, content, message):
     assert proc.returncode == 2, proc.stdout
     assert "bad.waypoints" in proc.stderr and message.lower() in proc.stderr.lower(), proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_plan_answers_json_also_when_it_refuses(tmp_path):
+    proc = run("flightstack", "plan", "linear63", "--planner", "linear", "--time", "10", "--json")
+    out = json.loads(proc.stdout)
+    assert proc.returncode == 1 and out["feasible"] is False and out["shortest_feasible_time_s"] > 10
+    assert "too short" in out["error"]
+    proc = run("flightstack", "plan", "linear63", "--planner", "linear", "--cubic", "--json")
+    assert proc.returncode == 2 and "spline" in json.loads(proc.stdout)["error"]
+
+
+def test_plan_reports_an_unwritable_plot_without_a_traceback(tmp_path):
+    proc = run("flightstack", "plan", "linear63", "--plot", str(tmp_path / "missing" / "a.png"))
+    assert proc.returncode == 2 and "cannot write the plot" in proc.stderr and "Traceback" not in proc.stderr
+    assert "duration" in proc.stdout  # the plan itself is still printed

@@ -118,6 +118,8 @@ class WaypointList:
     """thesis yaw psi [rad] at each waypoint, (N,), in (-pi, pi]; NaN where none is given"""
     source: str
     """where they came from: the file name or the scenario name"""
+    home: tuple[float, float, float] | None = None
+    """(lat [deg], lon [deg], alt [m AMSL]) the ENU frame is about, for a global file; None for a local one"""
 
     def __post_init__(self) -> None:
         pos = np.array(self.positions, dtype=float)
@@ -142,7 +144,8 @@ class WaypointList:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, WaypointList):
             return NotImplemented
-        return (self.source == other.source and np.array_equal(self.positions, other.positions)
+        return (self.source == other.source and self.home == other.home
+                and np.array_equal(self.positions, other.positions)
                 and np.array_equal(self.yaws, other.yaws, equal_nan=True))
 
 
@@ -329,7 +332,7 @@ def load_waypoints(path: str | os.PathLike[str], home: Sequence[float] | None = 
             f"(consecutive waypoints must differ)"
         )
     yaws = heading_deg_to_yaw([w.param4 for w in wps])
-    return WaypointList(positions=pos, yaws=yaws, source=name)
+    return WaypointList(positions=pos, yaws=yaws, source=name, home=home_t if is_global else None)
 
 
 def _mission_item(seq: int, frame: int, heading_deg: float, x: float, y: float, z: float):

@@ -7,7 +7,8 @@ A trajectory is anything with a ``duration`` [s] and ``sample(t)``:
   plots and for the feasibility check (one vectorized pass, no Python loop).
 
 Before ``t = 0`` a trajectory holds its first sample; after ``duration`` it rests
-(hovers) at its last point with every derivative zero. Each trajectory computes on
+(hovers) at its last point with every derivative zero. A trajectory made of pieces may
+also have ``breakpoints``, the times [s] where they meet, for the feasibility grid. Each trajectory computes on
 arrays only; ``sample`` of a float is the N = 1 case squeezed, so there is one code
 path.
 """

@@ -7,7 +7,8 @@ every sample goes through the flatness map (one vectorized pass). Checked per sa
 * each rotor's speed from the inverse mixer within [omega_lo, omega_hi], where
   omega_lo = rotor_speed_min + margin omega_max and omega_hi = (1 - margin) omega_max,
   so the controller keeps ``margin`` of the range at both ends; a negative omega^2
-  (a rotor that would have to spin backwards) counts as speed 0;
+  (a rotor that would have to spin backwards) counts as the negative speed
+  -sqrt(-omega^2), so how far backwards shows in the utilization;
 * total thrust within [4 k omega_lo^2, 4 k omega_hi^2].
 
 Each check is expressed as a utilization u, feasible when u <= 1: tilt / tilt_max for
@@ -15,8 +16,10 @@ tilt, and 1 + excess / full range beyond a bound for rotor speeds (full range om
 and thrust (full range 4 f_max). The report names the largest u, its kind, rotor and
 time: the worst violation when it exceeds 1, the binding limit otherwise.
 
-The grid is fine, not continuous: a peak between two samples can be missed by a little,
-which the margin covers (``docs/results.md`` measures the grid's effect).
+The grid is fine, not continuous: a peak between two samples can be missed by a little
+(``docs/results.md`` measures it against a 1 ms grid). Trajectories made of pieces say
+where they meet (a ``breakpoints`` attribute, times [s]); every piece gets at least
+MIN_SAMPLES_PER_PIECE samples, so a short segment is never stepped over.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.integrate
 
 from flightstack.model.flatness import MIN_THRUST_ACC, FlatnessMap
 from flightstack.params import VehicleParams
@@ -98,7 +102,7 @@ class FeasibilityReport:
     """the largest utilization: the violation if infeasible, the binding limit if feasible"""
     duration_s: float
     length_m: float
-    """path length: the integral of speed over the grid (Simpson's rule)"""
+    """path length: the integral of speed over the check's grid (Simpson's rule)"""
     peak_speed_m_s: float
     peak_accel_m_s2: float
     peak_tilt_deg: float
@@ -141,13 +145,29 @@ class Evaluation:
     tilt_deg: np.ndarray
     thrust_n: np.ndarray
     rotor_speed_rad_s: np.ndarray
-    """(N, 4); a rotor that would have to spin backwards shows 0"""
+    """(N, 4), signed: -sqrt(-omega^2) where the inverse mixer asks omega^2 < 0 (spinning backwards)"""
 
 
-def check_times(duration: float, grid_s: float) -> np.ndarray:
-    """The check's grid: both ends and an even number of equal steps no longer than grid_s."""
-    steps = max(2, 2 * math.ceil(duration / (2 * grid_s)))
-    return np.linspace(0.0, duration, steps + 1)
+MIN_SAMPLES_PER_PIECE = 64
+"""the check samples every piece of a trajectory (between its breakpoints) at least this often"""
+MAX_CHECK_SAMPLES = 2_000_000
+"""a longer grid is refused rather than allowed to exhaust the memory"""
+
+
+def check_times(duration: float, grid_s: float, breakpoints=None) -> np.ndarray:
+    """The check's grid: every piece between breakpoints (and the ends) in equal steps, no longer than
+    grid_s and at least MIN_SAMPLES_PER_PIECE of them, so short pieces are not skipped over."""
+    edges = np.unique(np.clip(np.concatenate([[0.0, duration], np.asarray(breakpoints if breakpoints is not None
+                                                                             else [], float)]), 0.0, duration))
+    lengths = np.diff(edges)
+    steps = np.maximum(MIN_SAMPLES_PER_PIECE, np.ceil(lengths / grid_s)).astype(int)
+    if steps.sum() > MAX_CHECK_SAMPLES:
+        raise ValueError(
+            f"a flight of {duration:.6g} s needs {int(steps.sum()):,} check samples at {grid_s} s, more than the "
+            f"{MAX_CHECK_SAMPLES:,} allowed: ask for a shorter time or a coarser grid"
+        )
+    pieces = [np.linspace(a, b, n, endpoint=False) for a, b, n in zip(edges[:-1], edges[1:], steps)]
+    return np.concatenate([*pieces, [duration]])
 
 
 class FeasibilityChecker:
@@ -183,12 +203,14 @@ class FeasibilityChecker:
             accel_m_s2=np.linalg.norm(sample.acc, axis=1),
             tilt_deg=tilt,
             thrust_n=p.mass_kg * norm,
-            rotor_speed_rad_s=np.sqrt(np.maximum(ref.rotor_speed_sq, 0.0)),
+            rotor_speed_rad_s=np.sign(ref.rotor_speed_sq) * np.sqrt(np.abs(ref.rotor_speed_sq)),
         )
 
     def check(self, trajectory: Trajectory, times: np.ndarray | None = None) -> FeasibilityReport:
         """Report on ``trajectory`` over [0, duration] (or at the given times)."""
-        t = check_times(trajectory.duration, self.limits.grid_s) if times is None else times
+        if times is None:
+            times = check_times(trajectory.duration, self.limits.grid_s, getattr(trajectory, "breakpoints", None))
+        t = times
         e = self.evaluate(trajectory, t)
         p = self.params
         w_max, f_full = p.omega_max_rad_s, 4.0 * p.f_max_n
@@ -231,9 +253,5 @@ def _replace_rows(sample, rows: np.ndarray):
 
 
 def _simpson(y: np.ndarray, t: np.ndarray) -> float:
-    """Integral of y over t; Simpson's rule on an even number of equal steps, else trapezoids."""
-    n = len(t) - 1
-    if n >= 2 and n % 2 == 0 and np.allclose(np.diff(t), t[1] - t[0]):
-        h = (t[-1] - t[0]) / n
-        return float(h / 3 * (y[0] + y[-1] + 4 * y[1:-1:2].sum() + 2 * y[2:-1:2].sum()))
-    return float(np.trapezoid(y, t))
+    """Integral of y over t by Simpson's rule (scipy's, which takes unequal steps)."""
+    return float(scipy.integrate.simpson(y, x=t))

@@ -132,6 +132,11 @@ class MinimumSnap:
         self._deriv_coeffs = _frozen(np.einsum("nkj,ija->nika", _D, coeffs) / (
             self.segment_times[None, :, None, None] ** np.arange(N_ORDERS)[:, None, None, None]))
 
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Times [s] where the polynomial pieces meet (the waypoints)."""
+        return self.starts
+
     def _knot_derivatives(self) -> np.ndarray:
         """Derivatives of orders 0..4 at every waypoint, (M, 5, 3): d_F given, d_P solved.
 
@@ -213,12 +218,19 @@ class MinimumSnap:
         return np.einsum("iaj,iab,ibj->i", self._endpoint_derivs, blocks, self._endpoint_derivs)
 
 
+ALLOCATION_RANGE = 1e3
+"""the allocation moves each segment's share of the time by at most this factor either way"""
+
+
 def allocate_times(waypoints, total_time_s: float, initial=None) -> np.ndarray:
     """Segment times summing to ``total_time_s`` that minimize the snap cost (Mellinger and Kumar 2011).
 
     Under a common scaling T -> a T the cost scales as a^-7, so J(T) (sum T)^7 depends on the
-    ratios only; it is minimized over log-times by L-BFGS with the analytic gradient, starting
-    from ``initial`` (default: proportional to segment length, a constant speed), then scaled.
+    ratios only. It is minimized over log-times by L-BFGS-B with the analytic gradient,
+    starting from ``initial`` (default: proportional to segment length, a constant speed),
+    each share bounded to ALLOCATION_RANGE times its start either way, with the times
+    normalized to sum 1 inside (so the solves stay well scaled); then scaled to the total.
+    If the optimizer fails to improve on the start, the start is kept.
     """
     pts = validated_waypoints(waypoints)
     lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -227,15 +239,17 @@ def allocate_times(waypoints, total_time_s: float, initial=None) -> np.ndarray:
         return np.array([float(total_time_s)])
 
     def cost(x: np.ndarray) -> tuple[float, np.ndarray]:
-        times = np.exp(x)
-        total = times.sum()
+        times = np.exp(x - x.max())
+        times /= times.sum()  # the cost depends on the ratios only: evaluate at total 1
         traj = MinimumSnap(pts, times)
         j = traj.snap_cost()
-        f = j * total**7
-        grad = (traj.snap_cost_gradient() * total**7 + 7.0 * j * total**6) * times
-        return math.log(f), grad / f  # log keeps the scale of f out of the line search
+        grad = (traj.snap_cost_gradient() + 7.0 * j) * times  # d(J S^7)/dx_i at S = 1
+        return math.log(j), grad / j  # log keeps the scale of J out of the line search
 
     x0 = np.log(start)
-    result = scipy.optimize.minimize(cost, x0, jac=True, method="L-BFGS-B", options={"maxiter": 200})
-    times = np.exp(result.x)
+    bounds = [(x - math.log(ALLOCATION_RANGE), x + math.log(ALLOCATION_RANGE)) for x in x0]
+    result = scipy.optimize.minimize(cost, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                                     options={"maxiter": 200})
+    x = result.x if np.isfinite(result.fun) and result.fun <= cost(x0)[0] else x0
+    times = np.exp(x - x.max())
     return times * (total_time_s / times.sum())

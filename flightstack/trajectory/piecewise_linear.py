@@ -58,6 +58,11 @@ class PiecewiseLinear:
         self.duration = float(self.starts[-1])
         self.yaw = yaw if yaw is not None else ConstantYaw()
 
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Times [s] where pieces meet: each waypoint and each segment's midpoint."""
+        return np.sort(np.concatenate([self.starts, self.starts[:-1] + self.segment_times / 2]))
+
     def _along(self, i: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(s, v, a, jerk, snap) (5, N) along segments i at local times tau.
 

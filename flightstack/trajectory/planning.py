@@ -3,12 +3,14 @@
 Three planners share one feasibility checker (``feasibility.py``):
 
 * ``spline`` (thesis 3.1): a C4 quintic spline (or the thesis's cubic) flown with the
-  ramp-cruise-ramp speed profile. Without a request it finds the highest feasible
-  cruise speed v_max (the path flown at constant speed, bisection) and then the
-  shortest feasible ramp time t_s (bisection; ERRATA 15). A fixed ``speed_m_s`` is
-  flown as asked and gets a verdict (the thesis flies its spiral at 4 and 6 m/s): the
-  ramp is then the shortest that asks no more of the vehicle than the cruise does.
-  A fixed ``time_s`` slows the cruise until the total time is met.
+  ramp-cruise-ramp speed profile. Without a request it finds the highest cruise speed
+  v_max for which the path flown at constant speed is feasible and a ramp into and out
+  of it fits the path, then the shortest feasible ramp time t_s (both by bisection,
+  ERRATA 15); that is the thesis's algorithm. A fixed ``speed_m_s`` is flown as asked
+  with the shortest ramp that keeps within the limits (or, when the cruise itself breaks
+  them, that asks no more than the cruise does) and gets a verdict: the thesis flies its
+  spiral at 4 and 6 m/s. A fixed ``time_s`` stretches the fastest plan in time (cruise
+  slower, ramps longer, every demand lower).
 * ``linear`` (thesis 3.2): straight segments, a stop at every waypoint. The total time
   is the request (``time_s``, or the path length over ``speed_m_s``) or, without one, the
   shortest feasible.
@@ -17,9 +19,10 @@ Three planners share one feasibility checker (``feasibility.py``):
   and Kumar's allocation, ``minimum_snap.allocate_times``); then all segment times are
   scaled together: to the shortest feasible total time, or to the request.
 
-A requested time that is too short (``linear``, ``minsnap``, ``spline`` with ``time_s``)
-is refused with ``InfeasibleRequest``, whose message gives the shortest feasible time.
-Every search is a bisection on a bracket whose feasible end was checked.
+The shortest feasible time is reported to 0.01 s, rounded so that it passes the check
+and 0.01 s less does not. A requested time that fails the check is refused with
+``InfeasibleRequest``, whose message names the limit and gives the shortest feasible
+time. Every search is a bisection on a bracket whose feasible end was checked.
 """
 
 from __future__ import annotations
@@ -32,32 +35,29 @@ import numpy as np
 
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory, validated_waypoints
-from flightstack.trajectory.feasibility import (
-    FeasibilityChecker,
-    FeasibilityReport,
-    Limits,
-    check_times,
-)
+from flightstack.trajectory.feasibility import FeasibilityChecker, FeasibilityReport, Limits
 from flightstack.trajectory.minimum_snap import MinimumSnap, allocate_times
 from flightstack.trajectory.piecewise_linear import PiecewiseLinear
-from flightstack.trajectory.speed_profile import (
-    ConstantSpeed,
-    RampCruise,
-    time_at_distance,
-)
+from flightstack.trajectory.speed_profile import ConstantSpeed, RampCruise, time_at_distance
 from flightstack.trajectory.spline import SplinePath, SplineTrajectory
 from flightstack.trajectory.yaw import yaw_through
 
 PLANNERS = ("spline", "linear", "minsnap")
-REL_TOL = 1e-3
+REL_TOL = 1e-4
 """bisections stop when the bracket is this small relative to its feasible end"""
+TIME_STEP_S = 0.01
+"""resolution of the reported shortest feasible time [s]"""
+LONGEST_S = 1e4
+"""no plan is searched beyond this total time [s]"""
 PARAMETER_GRID_M = 0.02
 """spline plans are checked at this spacing of the spline parameter (chord length) [m]"""
 RAMP_SAMPLES = 201
 """and at this many equally spaced times on each ramp"""
 SEARCH_RESERVE = 1e-3
-"""searches stop this fraction short of the limits, so that a final check on a differently
-placed grid (a peak between samples) does not tip a plan found feasible over its limit"""
+"""the spline searches stop this fraction short of the limits: their constant-speed check
+times a waypoint yaw profile differently from the final plan's"""
+CUBIC_NOTE = ("the thesis's cubic is only C2 (ERRATA 11): its jerk jumps at every waypoint, so the reference "
+              "body rate jumps and torque and rotor speeds are impulses there, which no sampled check sees")
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,8 @@ class Plan:
     report: FeasibilityReport
     shortest_time_s: float | None
     """the shortest feasible total time for this path and planner, where it was searched"""
+    notes: tuple[str, ...] = ()
+    """what the user should know beyond the figures"""
 
 
 class InfeasibleRequest(ValueError):
@@ -98,6 +100,8 @@ def plan(
         raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
     if time_s is not None and speed_m_s is not None:
         raise ValueError("give a time or a speed, not both")
+    if cubic and planner != "spline":
+        raise ValueError("the cubic is a spline: it goes with the spline planner only")
     for name, value in (("time", time_s), ("speed", speed_m_s)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive number, got {value!r}")
@@ -105,7 +109,9 @@ def plan(
     checker = FeasibilityChecker(params, limits)
     yaw_for = yaw_through(yaws_rad)
     if planner == "spline":
-        return _plan_spline(SplinePath(pts, degree=3 if cubic else 5), checker, yaw_for, time_s, speed_m_s)
+        result = _plan_spline(SplinePath(pts, degree=3 if cubic else 5), checker, yaw_for, time_s, speed_m_s)
+        return Plan(result.planner, result.trajectory, result.report, result.shortest_time_s,
+                    (CUBIC_NOTE,) if cubic else ())
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     if speed_m_s is not None:
         time_s = length / speed_m_s
@@ -121,19 +127,12 @@ def plan(
     return _plan_total_time(planner, build, checker, time_s, guess=length / 2.0)
 
 
-def _fits(report: FeasibilityReport, allowed: float = 1.0) -> bool:
-    """A search's test: within ``allowed`` utilization, less the reserve for grid differences."""
-    return report.worst.utilization <= allowed * (1.0 - SEARCH_RESERVE)
-
-
-def _round_up(seconds: float) -> float:
-    """A time as people are told it: up to the next 0.01 s, so that asking for it succeeds."""
-    return math.ceil(seconds * 100.0 - 1e-9) / 100.0
-
-
 def _plan_total_time(planner, build: Callable[[float], Trajectory], checker, time_s, guess: float) -> Plan:
     """Plans whose only free quantity is the total time (feasibility improves as it grows)."""
-    shortest = _round_up(_shortest(lambda total: _fits(checker.check(build(total))), guess))
+    def feasible(total: float) -> bool:
+        return checker.check(build(total)).feasible
+
+    shortest = _on_time_grid(feasible, _shortest(feasible, guess))
     if time_s is None:
         trajectory = build(shortest)
         return Plan(planner, trajectory, checker.check(trajectory), shortest)
@@ -142,7 +141,7 @@ def _plan_total_time(planner, build: Callable[[float], Trajectory], checker, tim
     if not report.feasible:
         raise InfeasibleRequest(
             f"a total time of {time_s:.4g} s is too short: {report.worst.describe()}; "
-            f"the shortest feasible time is {shortest:.4g} s",
+            f"the shortest feasible time is {shortest:.2f} s",
             report,
             shortest,
         )
@@ -151,79 +150,66 @@ def _plan_total_time(planner, build: Callable[[float], Trajectory], checker, tim
 
 def _plan_spline(path: SplinePath, checker: FeasibilityChecker, yaw_for, time_s, speed_m_s) -> Plan:
     L = path.length
-
     # The check's samples: RAMP_SAMPLES uniform in time on each ramp, and the points every PARAMETER_GRID_M
-    # of the spline parameter (dense in arc length where the path turns sharply), at the times the profile
-    # reaches them. The v_max search at constant speed sees the same points, the t_s search the same ramps,
-    # so the final check repeats exactly what the searches saw.
+    # of the spline parameter plus the sharpest point of every knot interval (dense in arc length where the
+    # path turns hard), at the times the profile reaches them. The v_max search at constant speed sees the
+    # same points, the t_s search the same ramps, so the final check repeats what the searches saw.
     rho = np.linspace(0.0, path.knots[-1], max(2, math.ceil(path.knots[-1] / PARAMETER_GRID_M)) + 1)
-    s_grid = path.arc_length(rho)
-
-    def ramp_times(profile: RampCruise) -> np.ndarray:
-        up = np.linspace(0.0, profile.ramp_time, RAMP_SAMPLES)
-        s = s_grid[(s_grid <= profile.v_max * profile.ramp_time / 2) | (s_grid >= L - profile.v_max * profile.ramp_time / 2)]
-        return np.unique(np.concatenate([up, profile.duration - up, time_at_distance(profile, s)]))
-
-    def check_spline(profile) -> tuple[SplineTrajectory, FeasibilityReport]:
-        trajectory = build(profile)
-        times = np.unique(np.concatenate([ramp_times(profile), time_at_distance(profile, s_grid)]))
-        return trajectory, checker.check(trajectory, times)
+    s_grid = np.unique(path.arc_length(np.concatenate([rho, path.slowest_parameters])))
 
     def build(profile) -> SplineTrajectory:
         return SplineTrajectory(path, profile, yaw=yaw_for(time_at_distance(profile, path.knot_lengths)))
 
-    def full(v: float, ts: float) -> tuple[SplineTrajectory, FeasibilityReport]:
-        return check_spline(RampCruise(L, v, ts))
+    def ramp_times(profile: RampCruise) -> np.ndarray:
+        up = np.linspace(0.0, profile.ramp_time, RAMP_SAMPLES)
+        ramp_distance = profile.v_max * profile.ramp_time / 2
+        s = s_grid[(s_grid <= ramp_distance) | (s_grid >= L - ramp_distance)]
+        return np.unique(np.concatenate([up, profile.duration - up, time_at_distance(profile, s)]))
+
+    def full(profile: RampCruise) -> tuple[SplineTrajectory, FeasibilityReport]:
+        trajectory = build(profile)
+        times = np.unique(np.concatenate([ramp_times(profile), time_at_distance(profile, s_grid)]))
+        return trajectory, checker.check(trajectory, times)
 
     def cruise(v: float) -> FeasibilityReport:
         return checker.check(build(ConstantSpeed(L, v)), s_grid / v)
 
+    def ramps_fit(v: float, ts: float, allowed: float) -> bool:
+        profile = RampCruise(L, v, ts)  # the cruise between the ramps was checked by cruise()
+        return checker.check(build(profile), ramp_times(profile)).worst.utilization <= allowed * (1 - SEARCH_RESERVE)
+
     def ramp_time(v: float, allowed: float) -> float | None:
         """Shortest t_s whose ramps stay within ``allowed`` utilization; None if even L / v does not."""
-        def ok(ts: float) -> bool:  # the cruise between the ramps was checked by cruise()
-            profile = RampCruise(L, v, ts)
-            return _fits(checker.check(build(profile), ramp_times(profile)), allowed)
-        t_hi = L / v
-        if not ok(t_hi):
+        if not ramps_fit(v, L / v, allowed):
             return None
-        return _bisect(ok, t_hi, 0.0)
+        return _bisect(lambda ts: ramps_fit(v, ts, allowed), L / v, 0.0)
 
     if speed_m_s is not None:
         allowed = max(1.0, cruise(speed_m_s).worst.utilization)
         ts = ramp_time(speed_m_s, allowed)
-        trajectory, report = full(speed_m_s, ts if ts is not None else L / speed_m_s)
+        trajectory, report = full(RampCruise(L, speed_m_s, ts if ts is not None else L / speed_m_s))
         return Plan("spline", trajectory, report, None)
 
-    v_max = _largest(lambda v: _fits(cruise(v)), 1.0)
+    def fast_enough(v: float) -> bool:
+        return cruise(v).worst.utilization <= 1 - SEARCH_RESERVE and ramps_fit(v, L / v, 1.0)
+
+    v_max = _largest(fast_enough, 1.0)
     ts = ramp_time(v_max, 1.0)
-    if ts is None:  # the path is too short to reach v_max and stop again: ramp straight into the stop
-        v_max = _largest(lambda u: _fits(full(u, L / u)[1]), v_max)
-        ts = L / v_max
-    shortest = _round_up(L / v_max + ts)
-    if time_s is None:
-        trajectory, report = full(v_max, ts)
-        return Plan("spline", trajectory, report, shortest)
-    if time_s < shortest:
-        v = 2 * L / time_s if time_s <= 2 * L / v_max else L / (time_s - ts)
-        trajectory, report = full(v, min(ts, time_s / 2))
+    fastest = L / v_max + ts
+
+    def stretched(total: float) -> RampCruise:
+        """The fastest plan slowed down uniformly in time to ``total``."""
+        return RampCruise(L, v_max * fastest / total, ts * total / fastest)
+
+    shortest = _on_time_grid(lambda total: full(stretched(total))[1].feasible, fastest)
+    trajectory, report = full(stretched(shortest if time_s is None else time_s))
+    if time_s is not None and not report.feasible:
         raise InfeasibleRequest(
-            f"a total time of {time_s:.4g} s is too short for this path: the fastest feasible spline plan "
-            f"takes {shortest:.4g} s (cruise {v_max:.4g} m/s)",
+            f"a total time of {time_s:.4g} s is too short: {report.worst.describe()}; "
+            f"the shortest feasible time is {shortest:.2f} s (cruise {v_max * fastest / shortest:.4g} m/s)",
             report,
             shortest,
         )
-
-    def fits_in_time(v: float) -> bool:
-        """Whether cruising at v with its shortest feasible ramp arrives within time_s."""
-        ramp = ramp_time(v, 1.0)
-        return ramp is not None and L / v + ramp <= time_s
-
-    # the fastest cruise whose shortest feasible plan still fits in time_s; its ramp takes what is left
-    v = _bisect(fits_in_time, v_max, L / time_s)
-    ts = time_s - L / v
-    if ts > L / v:  # no room to cruise at v: ramp up and straight down again, peaking at 2 L / time_s
-        v, ts = 2 * L / time_s, time_s / 2
-    trajectory, report = full(v, ts)
     return Plan("spline", trajectory, report, shortest)
 
 
@@ -235,16 +221,28 @@ def _bisect(ok: Callable[[float], bool], good: float, bad: float) -> float:
     return good
 
 
-def _shortest(feasible: Callable[[float], bool], guess: float, limit: float = 1e6) -> float:
+def _on_time_grid(feasible: Callable[[float], bool], found: float) -> float:
+    """``found`` rounded up to TIME_STEP_S, then lowered while one step less is still feasible."""
+    total = math.ceil(found / TIME_STEP_S - 1e-9) * TIME_STEP_S
+    if not feasible(total):  # the boundary is not monotone here: keep what the search verified
+        return found
+    while total - TIME_STEP_S > 0 and feasible(total - TIME_STEP_S):
+        total -= TIME_STEP_S
+    return round(total, 10)
+
+
+def _shortest(feasible: Callable[[float], bool], guess: float) -> float:
     """Shortest feasible total time, for a feasibility that improves with time."""
-    hi = guess
+    hi = min(guess, LONGEST_S)
     while not feasible(hi):
-        hi *= 2.0
-        if hi > limit:
-            raise NoFeasiblePlan(f"no total time up to {limit:.0f} s keeps within the limits")
+        if hi >= LONGEST_S:
+            raise NoFeasiblePlan(f"no total time up to {LONGEST_S:.0f} s keeps within the limits")
+        hi = min(2.0 * hi, LONGEST_S)
     lo = hi / 2.0
     while feasible(lo):
         hi, lo = lo, lo / 2.0
+        if lo < 1e-6:
+            raise NoFeasiblePlan("every total time checks feasible: the path is too short to check")
     return _bisect(feasible, hi, lo)
 
 

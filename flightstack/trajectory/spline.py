@@ -8,6 +8,8 @@ rho_i = sum_{j<i} |xi_{j+1} - xi_j|. Two kinds:
 * ``degree=3``: the thesis's natural cubic (eqs. 3.1-3.4), only C2: jerk jumps at the
   knots and snap is impulsive (ERRATA 11). For reproduction.
 
+Through two waypoints either is their straight line.
+
 **Arc length.** s(rho) = int |sp'(rho)| d rho by Gauss-Legendre quadrature (8 nodes on
 each 1/32 of every knot interval; error below 1e-12 m on the scenario paths), not by
 chords as in the thesis. Its inverse rho(s) by Newton's method, started from the
@@ -44,8 +46,10 @@ _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
 _PIECES_PER_INTERVAL = 32
 _NEWTON_TOL_M = 1e-12
 _NEWTON_MAX_ITER = 30
-MIN_PARAMETRIC_SPEED = 1e-6
-"""|sp'(rho)| below this anywhere on the path is a cusp: the arc-length map is not invertible"""
+MIN_PARAMETRIC_SPEED = 0.01
+"""|sp'(rho)| below this anywhere is (nearly) a cusp. With chord-length parameters |sp'| is
+about 1 along the path; near 0 the path stops and turns back within a tiny arc, which a
+sampled check cannot resolve, so such a spline is refused."""
 
 
 class SplinePath:
@@ -61,7 +65,7 @@ class SplinePath:
         self.degree = degree
         self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         self._spline = _interpolating_spline(self.knots, pts, degree)
-        self._derivs = [self._spline.derivative(n) for n in range(1, min(degree, 4) + 1)]
+        self._derivs = [self._spline.derivative(n) for n in range(1, min(self._spline.k, 4) + 1)]
         # arc length at breakpoints: every knot interval cut in equal pieces
         self._breaks = np.unique(
             np.concatenate([np.linspace(a, b, _PIECES_PER_INTERVAL + 1) for a, b in zip(self.knots[:-1], self.knots[1:])])
@@ -70,10 +74,39 @@ class SplinePath:
         self._break_lengths = np.concatenate([[0.0], np.cumsum(np.concatenate(pieces))])
         self.length = float(self._break_lengths[-1])
         self.knot_lengths = self.arc_length(self.knots)
-        fine = np.linspace(0.0, self.knots[-1], 64 * len(pts))
-        slowest = np.linalg.norm(self._derivs[0](fine), axis=1).min()
-        if slowest < MIN_PARAMETRIC_SPEED:
-            raise ValueError("the spline through these waypoints has a cusp; move or remove a waypoint")
+        self.slowest_parameters = self._local_minima_of_speed()
+        speeds = np.linalg.norm(self._derivs[0](self.slowest_parameters), axis=1)
+        if speeds.min() < MIN_PARAMETRIC_SPEED:
+            rho = self.slowest_parameters[np.argmin(speeds)]
+            near = int(np.argmin(np.abs(self.knots - rho))) + 1
+            raise ValueError(
+                f"the spline through these waypoints almost stops and turns back near waypoint {near} "
+                f"(|d sp / d rho| = {speeds.min():.2g}): add or move waypoints there, or use the linear "
+                "or minsnap planner"
+            )
+
+    def _local_minima_of_speed(self) -> np.ndarray:
+        """Parameters of the smallest |sp'| in each knot interval: 64 samples, then golden-section refinement.
+
+        Where |sp'| is small the path turns hardest (its curvature is largest), so the
+        feasibility check samples these points too; near zero the spline has a cusp.
+        """
+        n = 64
+        a, b = self.knots[:-1], self.knots[1:]
+        u = np.linspace(0.0, 1.0, n + 1)
+        rho = a[:, None] + (b - a)[:, None] * u[None, :]  # (M-1, n+1)
+        speed = np.linalg.norm(self._derivs[0](rho.ravel()), axis=1).reshape(rho.shape)
+        k = np.argmin(speed, axis=1)
+        h = (b - a) / n
+        lo = np.maximum(rho[np.arange(len(a)), k] - h, a)
+        hi = np.minimum(rho[np.arange(len(a)), k] + h, b)
+        ratio = (np.sqrt(5.0) - 1.0) / 2.0
+        for _ in range(40):  # golden section on each bracket at once
+            x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+            f1 = np.linalg.norm(self._derivs[0](x1), axis=1)
+            f2 = np.linalg.norm(self._derivs[0](x2), axis=1)
+            lo, hi = np.where(f1 < f2, lo, x1), np.where(f1 < f2, x2, hi)
+        return (lo + hi) / 2
 
     def _quad(self, a: np.ndarray | float, b: np.ndarray | float) -> np.ndarray:
         """int_a^b |sp'| d rho for arrays of interval ends (Gauss-Legendre)."""
@@ -103,7 +136,7 @@ class SplinePath:
     def derivatives(self, rho: np.ndarray) -> list[np.ndarray]:
         """[sp, sp', sp'', sp''', sp''''] at rho, each (N, 3)."""
         p = [self._spline(rho)] + [d(rho) for d in self._derivs]
-        return p + [np.zeros_like(p[0])] * (5 - len(p))  # a cubic's 4th derivative: 0 inside each piece
+        return p + [np.zeros_like(p[0])] * (5 - len(p))  # a cubic's 4th derivative: 0 inside each piece (a line's 2nd)
 
     def flat_derivatives(self, s_of_t: list[np.ndarray]) -> list[np.ndarray]:
         """Position and its 4 time derivatives (each (N, 3)) from s(t) and its derivatives (5 arrays (N,))."""
@@ -149,6 +182,8 @@ def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _interpolating_spline(knots: np.ndarray, pts: np.ndarray, degree: int):
     zero = np.zeros(3)
+    if len(pts) == 2:  # the end conditions would be singular: through two points the path is their line
+        return make_interp_spline(knots, pts, k=1)
     if degree == 3:
         return make_interp_spline(knots, pts, k=3, bc_type="natural")
     ends = [(3, zero), (4, zero)]

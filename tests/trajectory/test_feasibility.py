@@ -8,7 +8,7 @@ import pytest
 from flightstack.messages import FlatSample
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
-from flightstack.trajectory.feasibility import FeasibilityChecker, Limits, check_times
+from flightstack.trajectory.feasibility import MIN_SAMPLES_PER_PIECE, FeasibilityChecker, Limits, check_times
 from flightstack.trajectory.piecewise_linear import PiecewiseLinear
 
 P = VehicleParams()
@@ -91,6 +91,30 @@ def test_bad_limits_are_refused(kwargs):
         Limits(**kwargs)
 
 
-def test_check_grid_includes_both_ends_and_is_no_coarser_than_asked():
+def test_check_grid_includes_both_ends_and_samples_every_piece():
     t = check_times(3.07, 0.01)
-    assert t[0] == 0.0 and t[-1] == 3.07 and np.diff(t).max() <= 0.01 + 1e-12 and (len(t) - 1) % 2 == 0
+    assert t[0] == 0.0 and t[-1] == 3.07 and np.diff(t).max() <= 0.01 + 1e-12
+    t = check_times(10.0, 0.01, breakpoints=[2.0, 2.05, 7.0])
+    assert np.sum((t >= 2.0) & (t < 2.05)) >= MIN_SAMPLES_PER_PIECE
+    assert {2.0, 2.05, 7.0} <= set(t.tolist()) and np.all(np.diff(t) > 0)
+    with pytest.raises(ValueError, match="allowed"):
+        check_times(1e7, 0.01)
+
+
+def test_a_short_segment_between_long_ones_is_not_stepped_over():
+    """A 5 cm hop flown in a fraction of a second among long segments: caught at its own scale."""
+    traj = PiecewiseLinear([[0, 0, 1], [10, 0, 1], [10.05, 0, 1], [20, 0, 1]], 6.0)
+    assert traj.segment_times[1] < 0.25  # 25 samples of a 10 ms grid
+    coarse_grid = np.linspace(0, traj.duration, int(traj.duration / 0.01) + 1)
+    own = CHECK.check(traj)
+    fine = CHECK.check(traj, np.linspace(0, traj.duration, 400_001))
+    assert own.worst.utilization == pytest.approx(fine.worst.utilization, rel=1e-3)
+    assert CHECK.check(traj, coarse_grid).worst.utilization < own.worst.utilization
+
+
+def test_a_rotor_that_would_spin_backwards_shows_how_far():
+    """Fast yaw swings at hover: the yaw torque asks two rotors for omega^2 < 0, worse the faster."""
+    reports = [CHECK.check(Sinusoid(amplitude_m=(0, 0, 0), yaw_amplitude_rad=1.0, yaw_frequency_hz=f))
+               for f in (1.0, 2.0)]
+    assert all(r.worst.kind == "rotor_speed_low" and r.rotor_speed_min_rad_s < 0 for r in reports)
+    assert reports[1].worst.utilization > reports[0].worst.utilization > 1.1  # no longer capped at 1 + margin

@@ -5,9 +5,8 @@ import pytest
 
 from flightstack.mission.scenarios import load_scenario
 from flightstack.params import VehicleParams
-from flightstack.trajectory.feasibility import FeasibilityChecker
-from flightstack.trajectory.piecewise_linear import PiecewiseLinear
-from flightstack.trajectory.planning import REL_TOL, InfeasibleRequest, plan
+from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
+from flightstack.trajectory.planning import InfeasibleRequest, plan
 
 P = VehicleParams()
 CHECK = FeasibilityChecker(P)
@@ -31,12 +30,14 @@ def test_linear_flies_the_time_asked_and_reproduces_the_thesis_peak_speeds():
 
 def test_linear_refuses_a_time_too_short_and_names_the_shortest(linear63_plans):
     shortest = linear63_plans["linear"].shortest_time_s
-    with pytest.raises(InfeasibleRequest, match=f"shortest feasible time is {shortest:.4g} s") as info:
+    with pytest.raises(InfeasibleRequest, match=f"shortest feasible time is {shortest:.2f} s") as info:
         plan("linear", LINEAR63, P, time_s=0.8 * shortest)
     assert info.value.shortest_time_s == shortest and not info.value.report.feasible
     assert info.value.report.worst.describe() in str(info.value)  # the limit is named, with where and how much
     assert plan("linear", LINEAR63, P, time_s=shortest).report.feasible  # what it says can be flown
-    assert not CHECK.check(PiecewiseLinear(LINEAR63, shortest * (1 - 5 * REL_TOL))).feasible  # at the boundary
+    assert linear63_plans["linear"].trajectory.duration == pytest.approx(shortest)  # the default plan is it
+    with pytest.raises(InfeasibleRequest):  # and 0.01 s less is not feasible
+        plan("linear", LINEAR63, P, time_s=shortest - 0.01)
 
 
 def test_minimum_snap_flies_linear63_at_least_30_percent_faster(linear63_plans):
@@ -59,12 +60,15 @@ def test_minimum_snap_refuses_a_time_too_short(linear63_plans):
 def test_spline_finds_the_fastest_feasible_cruise_and_ramp():
     fast = plan("spline", SHORT, P)
     profile = fast.trajectory.profile
-    assert fast.report.feasible
+    assert fast.report.feasible and fast.trajectory.duration == pytest.approx(fast.shortest_time_s)
     assert fast.report.peak_speed_m_s == pytest.approx(profile.v_max, rel=1e-9)
-    # a little faster is over the limit, and it says which
-    over = plan("spline", SHORT, P, speed_m_s=profile.v_max * (1 + 10 * REL_TOL))
+    # 1 % faster is over the limit, and it says which
+    over = plan("spline", SHORT, P, speed_m_s=profile.v_max * 1.01)
     assert not over.report.feasible and over.report.worst.utilization > 1.0
     assert over.report.worst.kind in ("tilt", "rotor_speed_high", "rotor_speed_low", "thrust_high", "thrust_low")
+    # 0.01 s faster than the shortest is refused, naming the limit
+    with pytest.raises(InfeasibleRequest, match="above the limit|below the limit"):
+        plan("spline", SHORT, P, time_s=fast.shortest_time_s - 0.01)
 
 
 def test_spline_at_a_fixed_speed_flies_it_and_gives_a_verdict():
@@ -81,7 +85,7 @@ def test_spline_at_a_fixed_time():
     timed = plan("spline", SHORT, P, time_s=asked)
     assert timed.trajectory.duration == pytest.approx(asked, rel=1e-9) and timed.report.feasible
     assert timed.trajectory.profile.v_max < fastest.trajectory.profile.v_max
-    with pytest.raises(InfeasibleRequest, match=f"takes {fastest.shortest_time_s:.4g} s"):
+    with pytest.raises(InfeasibleRequest, match=f"shortest feasible time is {fastest.shortest_time_s:.2f} s"):
         plan("spline", SHORT, P, time_s=0.8 * fastest.shortest_time_s)
 
 
@@ -107,3 +111,44 @@ def test_bad_requests_are_refused(kwargs, match):
     planner = kwargs.pop("planner", "linear")
     with pytest.raises(ValueError, match=match):
         plan(planner, SHORT, P, **kwargs)
+
+
+def test_the_refusal_reports_the_trajectory_of_the_time_asked():
+    fastest = plan("spline", SHORT, P)
+    with pytest.raises(InfeasibleRequest) as info:
+        plan("spline", SHORT, P, time_s=0.7 * fastest.shortest_time_s)
+    assert info.value.report.duration_s == pytest.approx(0.7 * fastest.shortest_time_s)
+
+
+@pytest.mark.parametrize("pts", [
+    [[0, 0, 1], [10, 3, 2]],  # two waypoints: their straight line
+    [[0, 0, 1], [0, 0, 6]],  # a vertical climb: any cruise speed is feasible, the ramps bound it
+    [[0, 0, 1], [3, 0, 1], [6, 0, 1], [6.001, 0, 1]],  # collinear, with a 1 mm step
+])
+def test_straight_paths_plan_with_every_planner(pts):
+    chord = float(np.linalg.norm(np.diff(np.asarray(pts, float), axis=0), axis=1).sum())
+    for planner in ("spline", "linear", "minsnap"):
+        result = plan(planner, pts, P)
+        assert result.report.feasible, planner
+        assert result.report.length_m == pytest.approx(chord, rel=1e-4), planner
+
+
+def test_a_spline_that_turns_back_on_itself_is_refused_with_the_way_out():
+    with pytest.raises(ValueError, match="turns back near waypoint"):
+        plan("spline", [[0, 0, 1], [5, 0, 1], [0, 0, 1], [5, 0, 1]], P)
+    assert plan("linear", [[0, 0, 1], [5, 0, 1], [0, 0, 1], [5, 0, 1]], P).report.feasible
+
+
+@pytest.mark.parametrize("planner", ["linear", "minsnap"])
+def test_tiny_and_mixed_segments_plan_and_check_honestly(planner):
+    for pts in ([[0, 0, 1], [0.001, 0, 1], [0.002, 0.001, 1]],
+                [[0, 0, 1], [30, 0, 1], [30.05, 0, 1], [30.05, 30, 1], [30.06, 30, 1]]):
+        result = plan(planner, pts, P)
+        fine = FeasibilityChecker(P, Limits(grid_s=1e-4)).check(result.trajectory)
+        assert result.report.feasible
+        assert fine.worst.utilization <= 1.0 + 2e-3  # what it reports holds on a grid 100 times finer
+
+
+def test_a_flight_too_long_to_check_is_refused_clearly():
+    with pytest.raises(ValueError, match="check samples"):
+        plan("linear", LINEAR63, P, time_s=1e7)

@@ -104,3 +104,17 @@ def test_bad_paths_are_refused():
         SplinePath(WAYPOINTS, degree=4)
     with pytest.raises(ValueError, match="differs"):
         SplineTrajectory(QUINTIC.path, RampCruise(1.0, 1.0, 0.5))
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_through_two_waypoints_the_path_is_their_line(degree):
+    path = SplinePath([[0, 0, 1], [5, 0, 1]], degree=degree)
+    rho = np.linspace(0, path.knots[-1], 11)
+    pos, _, *higher = path.derivatives(rho)
+    assert path.length == pytest.approx(5.0) and np.allclose(pos[:, 1:], [0.0, 1.0])
+    assert np.all(np.diff(pos[:, 0]) > 0) and not np.any(higher)
+
+
+def test_a_cusp_is_found_between_samples_and_refused():
+    with pytest.raises(ValueError, match="almost stops and turns back near waypoint 2"):
+        SplinePath([[0, 0, 1], [5, 0, 1], [0, 0, 1], [5, 0, 1]])
