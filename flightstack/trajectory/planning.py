@@ -43,7 +43,7 @@ from flightstack.trajectory.spline import SplinePath, SplineTrajectory
 from flightstack.trajectory.yaw import yaw_through
 
 PLANNERS = ("spline", "linear", "minsnap")
-REL_TOL = 1e-4
+REL_TOL = 1e-3
 """bisections stop when the bracket is this small relative to its feasible end"""
 TIME_STEP_S = 0.01
 """resolution of the reported shortest feasible time [s]"""
@@ -222,13 +222,22 @@ def _bisect(ok: Callable[[float], bool], good: float, bad: float) -> float:
 
 
 def _on_time_grid(feasible: Callable[[float], bool], found: float) -> float:
-    """``found`` rounded up to TIME_STEP_S, then lowered while one step less is still feasible."""
-    total = math.ceil(found / TIME_STEP_S - 1e-9) * TIME_STEP_S
-    if not feasible(total):  # the boundary is not monotone here: keep what the search verified
+    """The smallest multiple of TIME_STEP_S that is feasible while one step less is not, near ``found``.
+
+    From ``found`` rounded up, steps of 1, 2, 4, ... down find an infeasible multiple, then an integer
+    bisection between the two: a few checks however far the search's tolerance left ``found`` off.
+    """
+    hi = math.ceil(found / TIME_STEP_S - 1e-9)
+    if not feasible(hi * TIME_STEP_S):  # not monotone here: keep what the search verified
         return found
-    while total - TIME_STEP_S > 0 and feasible(total - TIME_STEP_S):
-        total -= TIME_STEP_S
-    return round(total, 10)
+    gap = 1
+    while hi - gap > 0 and feasible((hi - gap) * TIME_STEP_S):
+        hi, gap = hi - gap, 2 * gap
+    lo = max(hi - gap, 0)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if feasible(mid * TIME_STEP_S) else (mid, hi)
+    return round(hi * TIME_STEP_S, 10)
 
 
 def _shortest(feasible: Callable[[float], bool], guess: float) -> float:

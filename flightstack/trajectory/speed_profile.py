@@ -49,6 +49,25 @@ class RampCruise:
         u = np.clip(tau / self.ramp_time, 0.0, 1.0)
         return np.array([self.v_max * self.ramp_time ** (1 - n) * p(u) for n, p in enumerate(_RAMP)])
 
+    def time_at_distance(self, s: np.ndarray) -> np.ndarray:
+        """The first times [s] at which distances ``s`` are covered: closed form while cruising,
+        bisection on the ramp's distance polynomial H on the ramps."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        ts, v = self.ramp_time, self.v_max
+        ramp = v * ts / 2  # distance of one ramp
+        t = ts + (s - ramp) / v
+        mirrored = s > self.length - ramp
+        on_ramp = (s < ramp) | mirrored
+        target = np.where(mirrored, self.length - s, s)[on_ramp] / (v * ts)  # H(u) = target, H(1) = 1/2
+        lo, hi = np.zeros(target.shape), np.ones(target.shape)
+        for _ in range(53):
+            mid = (lo + hi) / 2
+            below = _RAMP_DISTANCE(mid) < target
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        u = np.where(mirrored[on_ramp], 1.0 - lo, hi)  # the mirrored ramp runs backwards in u
+        t[on_ramp] = np.where(mirrored[on_ramp], self.duration - ts + u * ts, u * ts)
+        return t
+
     def evaluate(self, t: np.ndarray) -> np.ndarray:
         """(s, v, a, jerk, snap) (5, N) at times t; rests at 0 before and at ``length`` after."""
         t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
@@ -80,13 +99,10 @@ class ConstantSpeed:
         out[0], out[1] = self.v_max * t, self.v_max
         return out
 
+    def time_at_distance(self, s: np.ndarray) -> np.ndarray:
+        return np.clip(np.asarray(s, dtype=float), 0.0, self.length) / self.v_max
 
-def time_at_distance(profile, s: np.ndarray, iterations: int = 60) -> np.ndarray:
-    """The first times [s] at which a profile has covered distances ``s`` (bisection; s(t) is monotone)."""
-    s = np.asarray(s, dtype=float)
-    lo, hi = np.zeros(s.shape), np.full(s.shape, float(profile.duration))
-    for _ in range(iterations):
-        mid = (lo + hi) / 2
-        below = profile.evaluate(mid.ravel())[0].reshape(s.shape) < s
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return hi
+
+def time_at_distance(profile, s: np.ndarray) -> np.ndarray:
+    """The first times [s] at which ``profile`` has covered the distances ``s``."""
+    return profile.time_at_distance(np.asarray(s, dtype=float))

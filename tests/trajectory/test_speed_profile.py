@@ -65,3 +65,10 @@ def test_time_at_distance_inverts_the_profile():
     t = time_at_distance(PROFILE, s)
     assert np.allclose(PROFILE.evaluate(t)[0], s, atol=1e-9)
     assert time_at_distance(ConstantSpeed(30.0, 3.0), np.array([15.0]))[0] == pytest.approx(5.0)
+
+
+def test_time_at_distance_is_the_inverse_on_ramps_and_cruise():
+    s = np.linspace(0.0, 30.0, 301)
+    t = time_at_distance(PROFILE, s)
+    assert np.all(np.diff(t) > 0) and t[0] == pytest.approx(0.0, abs=1e-12) and t[-1] == pytest.approx(PROFILE.duration)
+    assert np.allclose(PROFILE.evaluate(t)[0], s, atol=1e-9)
