@@ -93,3 +93,37 @@ class SensorData:
     """measured attitude, unit quaternion (w, x, y, z) of R_world_body (ENU <- FLU)"""
     body_rate: np.ndarray
     """measured angular velocity [rad/s], body FLU, (3,) (the pose/twist system's, not the IMU's)"""
+
+
+@dataclass(frozen=True)
+class State:
+    """The estimate the controllers see (never the plant's truth)."""
+
+    time_usec: int
+    """time [us] the estimate refers to"""
+    pos: np.ndarray
+    """position [m], world ENU, (3,)"""
+    vel: np.ndarray
+    """velocity [m/s], world ENU, (3,)"""
+    euler: np.ndarray
+    """thesis Euler angles (phi, theta, psi) [rad], R_world_body = Rx Ry Rz, (3,)"""
+    euler_rate: np.ndarray
+    """their time derivative [rad/s], (3,)"""
+    body_rate: np.ndarray
+    """angular velocity Omega [rad/s], body FLU, (3,) (= W(theta, psi) euler_rate)"""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller sends to the actuators for one control period."""
+
+    time_usec: int
+    """time [us] from which the command is applied (held until the next one)"""
+    thrust: float
+    """collective thrust [N] the rotor commands produce (after the mixer's limits)"""
+    torque: np.ndarray
+    """body torque [N m], body FLU, (3,), that the rotor commands produce"""
+    rotor_speed: np.ndarray
+    """rotor speed commands omega_i [rad/s], (4,), each within [0, omega_max]"""
+    saturated: bool
+    """the mixer had to clamp or scale the request"""

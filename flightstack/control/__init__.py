@@ -1,0 +1,1 @@
+"""Controllers: one per file, built by name through ``registry.make_controller``."""

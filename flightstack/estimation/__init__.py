@@ -1,0 +1,1 @@
+"""State estimation: what the controllers see instead of the truth."""

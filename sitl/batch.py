@@ -1,0 +1,154 @@
+"""The in-process closed loop: truth plant, sensors and the vehicle's control pipeline.
+
+The same timing as the SITL process: at every tick t_k the sensors sample the plant;
+the pipeline turns that sample into the command for t_{k+1} (one sample of computation
+delay); meanwhile the plant runs [t_k, t_{k+1}] under the command computed one tick
+earlier, held (zero-order hold). The vehicle starts hovering at rest at the trajectory's
+first point (the thesis's runs), its rotors at the true hover speed, and flies the
+trajectory and then ``settle_s`` of hover at its end.
+
+The controller sees only the sensors and its own model; mass and inertia errors are
+made in the *plant* (``mass_scale``, ``inertia_scale``), the model keeps the nominal
+values. Control counts as lost (``completed`` False) when the position error exceeds
+``LOST_ERROR_M``, a state turns NaN, or the vehicle hits the ground.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightstack.control.pipeline import ControlPipeline
+from flightstack.control.registry import make_controller
+from flightstack.model.attitude import quat_from_euler
+from flightstack.params import VehicleParams
+from flightstack.trajectory.base import Trajectory
+from sitl.plant import Plant
+from sitl.sensors import SensorModel, SensorNoise
+
+LOST_ERROR_M = 5.0
+"""position error beyond which control counts as lost [m]"""
+
+
+@dataclass(frozen=True)
+class RunResult:
+    time_s: np.ndarray
+    """(N,) tick times [s]"""
+    pos_m: np.ndarray
+    """(N, 3) true position, world ENU"""
+    ref_pos_m: np.ndarray
+    """(N, 3) reference position, world ENU"""
+    rotor_speed_rad_s: np.ndarray
+    """(N, 4) true rotor speeds"""
+    rotor_cmd_rad_s: np.ndarray
+    """(N, 4) rotor speed commands held from each tick"""
+    tilt_deg: np.ndarray
+    """(N,) true tilt of body z from world z"""
+    saturated: np.ndarray
+    """(N,) bool: the mixer clamped or scaled the command held from each tick"""
+    step_us: np.ndarray
+    """(N,) wall time of each control tick (estimate, predict, reference, control, mixer) [us]"""
+    wall_s: float
+    """wall time of the whole run [s]"""
+    completed: bool
+    reason: str
+    """why the run stopped early, '' when it did not"""
+
+    def summary(self) -> dict:
+        err = self.pos_m - self.ref_pos_m
+        norm = np.linalg.norm(err, axis=1)
+        finite = np.all(np.isfinite(err))
+        flown = self.time_s[-1] if len(self.time_s) else 0.0
+        return {
+            "rmse_m": float(np.sqrt(np.mean(norm**2))) if finite else math.nan,
+            "rmse_axis_m": [float(np.sqrt(np.mean(err[:, i] ** 2))) for i in range(3)] if finite else [math.nan] * 3,
+            "max_error_m": float(norm.max()) if finite else math.nan,
+            "max_error_axis_m": [float(np.abs(err[:, i]).max()) for i in range(3)] if finite else [math.nan] * 3,
+            "final_error_m": float(norm[-1]) if finite else math.nan,
+            "saturation_fraction": float(np.mean(self.saturated)),
+            "peak_tilt_deg": float(np.max(self.tilt_deg)),
+            "peak_rotor_speed_rad_s": float(np.max(self.rotor_speed_rad_s)),
+            "completed": self.completed,
+            "reason": self.reason,
+            "flown_s": float(flown),
+            "real_time_factor": float(flown / self.wall_s) if self.wall_s > 0 else math.nan,
+            "step_us_median": float(np.median(self.step_us)),
+            "step_us_p99": float(np.percentile(self.step_us, 99)),
+        }
+
+
+def run_closed_loop(
+    controller: str,
+    trajectory: Trajectory,
+    params: VehicleParams | None = None,
+    *,
+    rate_hz: float = 250.0,
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    noise: SensorNoise | None = None,
+    delay_compensation: bool = True,
+    seed: int = 0,
+    settle_s: float = 3.0,
+    weights: dict | None = None,
+) -> RunResult:
+    """Fly ``trajectory`` with the controller named ``controller`` (see ``registry``)."""
+    model = params if params is not None else VehicleParams()
+    truth = model.scaled(mass=mass_scale, inertia=inertia_scale)
+    rng = np.random.default_rng(seed)
+    plant = Plant(truth, rng=rng)
+    sensors = SensorModel(noise if noise is not None else SensorNoise(), rng)
+    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
+    pipeline = ControlPipeline(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
+
+    start = trajectory.sample(0.0)
+    yaw0 = float(start.yaw)
+    hover = truth.omega_hover_rad_s
+    plant.reset(pos=start.pos, quat=quat_from_euler(np.array([0.0, 0.0, yaw0])), rotor_speed=[hover] * 4)
+    ctrl_start = ctrl.estimate(sensors.sample(plant))
+    pipeline.reset(ctrl_start, (model.weight_n, np.zeros(3)))
+    # before the first tick the actuators hold the model's hover command
+    cmd = pipeline.mixer.allocate(model.weight_n, np.zeros(3)).rotor_speed
+
+    period_us = pipeline.period_usec
+    n = int(math.ceil((trajectory.duration + settle_s) * 1e6 / period_us)) + 1
+    t = np.zeros(n)
+    pos, ref, rotor, rcmd = (np.full((n, k), np.nan) for k in (3, 3, 4, 4))
+    tilt, sat, step_us = np.zeros(n), np.zeros(n, bool), np.zeros(n)
+    completed, reason, k = True, "", 0
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t[k] = plant.time_s
+        pos[k], rotor[k] = plant.pos, plant.rotor_speed
+        ref[k] = pipeline.references.at(t[k]).sample.pos
+        q = plant.quat
+        tilt[k] = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))))
+        if not np.all(np.isfinite(pos[k])):
+            completed, reason = False, "state is not finite"
+            break
+        if np.linalg.norm(pos[k] - ref[k]) > LOST_ERROR_M:
+            completed, reason = False, f"position error beyond {LOST_ERROR_M} m at t = {t[k]:.3f} s"
+            break
+        if plant.on_ground and k > 0:
+            completed, reason = False, f"hit the ground at t = {t[k]:.3f} s"
+            break
+        m = sensors.sample(plant)
+        c0 = time.perf_counter_ns()
+        command = pipeline.tick(m)
+        step_us[k] = (time.perf_counter_ns() - c0) / 1e3
+        rcmd[k] = cmd
+        try:
+            plant.step(cmd, period_us)
+        except (ValueError, FloatingPointError) as exc:
+            completed, reason = False, f"plant: {exc}"
+            break
+        sat[k] = command.saturated
+        cmd = command.rotor_speed
+    else:
+        k = n
+    wall = time.perf_counter() - wall0
+    m_ = max(k, 1)
+    return RunResult(t[:m_], pos[:m_], ref[:m_], rotor[:m_], rcmd[:m_], tilt[:m_], sat[:m_], step_us[:m_],
+                     wall, completed, reason)
