@@ -112,6 +112,11 @@ class VehicleParams:
         """Body inertia matrix J (diagonal, body FLU axes)."""
         return np.diag([self.inertia_xx_kg_m2, self.inertia_yy_kg_m2, self.inertia_zz_kg_m2])
 
+    @property
+    def inertia_inv_1_kg_m2(self) -> np.ndarray:
+        """J^-1 [1/(kg m^2)] (J is diagonal)."""
+        return np.diag([1.0 / self.inertia_xx_kg_m2, 1.0 / self.inertia_yy_kg_m2, 1.0 / self.inertia_zz_kg_m2])
+
     DERIVED_UNITS: ClassVar[MappingProxyType] = MappingProxyType({
         "omega_max_rad_s": "rad/s",
         "f_max_n": "N",

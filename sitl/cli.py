@@ -2,6 +2,11 @@
 
     sitl openloop [--duration S] [--rate HZ] [--lead S] [--torque-model exact|thesis]
                   [--config FILE] [--json] [--plot FILE.png]
+    sitl run --controller NAME --scenario NAME [--planner P] [--speed V | --time T]
+             [--mass-scale S] [--inertia-scale S] [--noise on|off] [--delay-comp on|off]
+             [--rate HZ] [--seed N] [--config FILE] [--json] [--plot FILE.png]
+
+Exit status: 0 done (``run``: control kept), 1 control lost or the plan refused, 2 bad input.
 """
 
 from __future__ import annotations
@@ -50,6 +55,80 @@ def _openloop(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from flightstack.control.registry import CONTROLLERS
+    from flightstack.mission.scenarios import SCENARIOS, load_scenario
+    from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+    from sitl.batch import run_closed_loop
+    from sitl.sensors import SensorNoise
+
+    def fail(message: str, status: int = 2) -> int:
+        if args.json:
+            print(json.dumps({"completed": False, "error": message}, indent=2))
+        print(f"sitl run: {message}", file=sys.stderr)
+        return status
+
+    if args.controller not in CONTROLLERS:
+        return fail(f"unknown controller {args.controller!r}; choose one of {', '.join(CONTROLLERS)}")
+    if args.scenario not in SCENARIOS:
+        return fail(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    for name in ("rate", "mass_scale", "inertia_scale"):
+        if not getattr(args, name) > 0:
+            return fail(f"--{name.replace('_', '-')} must be positive")
+    try:
+        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        scenario, wps = load_scenario(args.scenario)
+        planner = args.planner or scenario.planner
+        time_s, speed = args.time, args.speed
+        if time_s is None and speed is None and planner == scenario.planner:
+            time_s, speed = scenario.time_s, scenario.speed_m_s
+        planned = plan(planner, wps.positions, params, time_s=time_s, speed_m_s=speed, yaws_rad=wps.yaws)
+    except (InfeasibleRequest, NoFeasiblePlan) as exc:
+        return fail(f"plan refused: {exc}", 1)
+    except (ParamError, ValueError) as exc:
+        return fail(str(exc))
+
+    result = run_closed_loop(
+        args.controller, planned.trajectory, params, rate_hz=args.rate, mass_scale=args.mass_scale,
+        inertia_scale=args.inertia_scale, noise=SensorNoise() if args.noise == "on" else SensorNoise.off(),
+        delay_compensation=args.delay_comp == "on", seed=args.seed,
+    )
+    summary = result.summary()
+    if args.plot:
+        from sitl.plots import plot_run
+
+        try:
+            plot_run(result, args.plot, f"{args.controller} on {args.scenario} ({planner})")
+        except (OSError, ValueError) as exc:
+            print(f"sitl run: cannot write the plot {args.plot}: {exc}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps({**summary, "controller": args.controller, "scenario": args.scenario,
+                          "planner": planner, "plan_feasible": planned.report.feasible}, indent=2))
+    else:
+        print(f"Closed loop: {args.controller} on {args.scenario} ({planner}, {planned.report.duration_s:.2f} s, "
+              f"plan {'feasible' if planned.report.feasible else 'INFEASIBLE'}), {args.rate:g} Hz, "
+              f"noise {args.noise}, delay compensation {args.delay_comp}, mass x{args.mass_scale:g}, "
+              f"inertia x{args.inertia_scale:g}")
+        rows = [
+            ("completed", "yes" if summary["completed"] else f"NO: {summary['reason']}"),
+            ("position RMSE", f"{summary['rmse_m'] * 100:.2f} cm (x {summary['rmse_axis_m'][0] * 100:.2f}, "
+                              f"y {summary['rmse_axis_m'][1] * 100:.2f}, z {summary['rmse_axis_m'][2] * 100:.2f})"),
+            ("max error", f"{summary['max_error_m'] * 100:.2f} cm"),
+            ("final error", f"{summary['final_error_m'] * 100:.2f} cm"),
+            ("rotor saturation", f"{summary['saturation_fraction'] * 100:.1f} % of ticks"),
+            ("peak tilt", f"{summary['peak_tilt_deg']:.1f} deg"),
+            ("peak rotor speed", f"{summary['peak_rotor_speed_rad_s']:.1f} rad/s"),
+            ("control step", f"{summary['step_us_median']:.0f} us median, {summary['step_us_p99']:.0f} us p99"),
+            ("real-time factor", f"{summary['real_time_factor']:.1f} x"),
+        ]
+        if args.plot:
+            rows.append(("figure", args.plot))
+        for name, value in rows:
+            print(f"  {name:<18} {value}")
+    return 0 if summary["completed"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="The plant: truth dynamics, sensors, simulators.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -68,6 +147,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error, rotor speeds")
     p.set_defaults(func=_openloop)
+
+    p = sub.add_parser("run", help="fly a scenario in closed loop with a controller, in process, and report errors")
+    p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
+    p.add_argument("--scenario", default="spiral", help="spiral or linear63")
+    p.add_argument("--planner", choices=("spline", "linear", "minsnap"), help="default: the scenario's own")
+    req = p.add_mutually_exclusive_group()
+    req.add_argument("--speed", type=float, metavar="V", help="spline cruise speed [m/s] (else mean speed)")
+    req.add_argument("--time", type=float, metavar="T", help="total time [s]")
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
+    p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
+    p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
+    p.add_argument("--delay-comp", choices=("on", "off"), default="on", help="one-step delay compensation")
+    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="control rate [Hz] (default 250)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
+    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (the model; the plant is scaled)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error per axis, rotor speeds, tilt")
+    p.set_defaults(func=_run)
     return parser
 
 

@@ -107,3 +107,25 @@ def test_plan_reports_an_unwritable_plot_without_a_traceback(tmp_path):
     proc = run("flightstack", "plan", "linear63", "--plot", str(tmp_path / "missing" / "a.png"))
     assert proc.returncode == 2 and "cannot write the plot" in proc.stderr and "Traceback" not in proc.stderr
     assert "duration" in proc.stdout  # the plan itself is still printed
+
+
+def test_sitl_run_prints_the_metrics_as_json(tmp_path):
+    png = tmp_path / "run.png"
+    proc = run("sitl.cli", "run", "--controller", "successive", "--scenario", "linear63", "--planner", "linear",
+               "--time", "30", "--noise", "off", "--json", "--plot", str(png))
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert {"rmse_m", "max_error_m", "final_error_m", "saturation_fraction", "peak_tilt_deg", "completed"} <= set(out)
+    assert out["completed"] is True and out["rmse_m"] < 0.01
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--controller", "pid"], "unknown controller"),
+    (["--scenario", "moon"], "unknown scenario"),
+    (["--rate", "0"], "positive"),
+    (["--scenario", "linear63", "--planner", "linear", "--time", "5"], "refused"),
+])
+def test_sitl_run_refuses_bad_requests_clearly(args, message):
+    proc = run("sitl.cli", "run", *args)
+    assert proc.returncode in (1, 2) and message in proc.stderr and "Traceback" not in proc.stderr

@@ -45,7 +45,8 @@ def model_accelerations(params: VehicleParams, state: State, wrench: Wrench) -> 
     thrust, torque = wrench
     z_body = rotation_from_euler(state.euler)[:, 2]
     acc = thrust / params.mass_kg * z_body - np.array([0.0, 0.0, params.gravity_m_s2])
-    eta_acc = euler_acc_from_torque(params.inertia_kg_m2, state.euler, state.euler_rate, np.asarray(torque))
+    eta_acc = euler_acc_from_torque(params.inertia_kg_m2, state.euler, state.euler_rate, np.asarray(torque),
+                                    params.inertia_inv_1_kg_m2)
     return acc, eta_acc
 
 

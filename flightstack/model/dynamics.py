@@ -35,8 +35,8 @@ def gyroscopic(inertia: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Omega x (J Omega) [N m] for Omega (..., 3) (written out: numpy's cross costs ~10 us on 3-vectors)."""
     h = omega @ inertia.T
     w0, w1, w2 = omega[..., 0], omega[..., 1], omega[..., 2]
-    cross = [w1 * h[..., 2] - w2 * h[..., 1], w2 * h[..., 0] - w0 * h[..., 2], w0 * h[..., 1] - w1 * h[..., 0]]
-    return np.moveaxis(np.array(cross), 0, -1)
+    return np.stack([w1 * h[..., 2] - w2 * h[..., 1], w2 * h[..., 0] - w0 * h[..., 2], w0 * h[..., 1] - w1 * h[..., 0]],
+                    axis=-1)
 
 
 def _inverse_dynamics(inertia, W, W_dot, euler_rate, euler_acc, gyro: bool):
@@ -69,11 +69,15 @@ def torque_thesis_form(
 
 
 def euler_acc_from_torque(
-    inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, torque: np.ndarray
+    inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, torque: np.ndarray,
+    inertia_inv: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Forward dynamics: eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot)."""
+    """Forward dynamics: eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot).
+
+    ``inertia_inv`` (J^-1, if the caller keeps it) saves a solve per call."""
     theta, psi = euler[1], euler[2]
     W_dot = euler_rate_matrix_dot(theta, psi, euler_rate[1], euler_rate[2])
     omega = euler_rate_matrix(theta, psi) @ euler_rate
-    omega_dot = np.linalg.solve(inertia, torque - gyroscopic(inertia, omega))
+    net = torque - gyroscopic(inertia, omega)
+    omega_dot = np.linalg.solve(inertia, net) if inertia_inv is None else inertia_inv @ net
     return euler_rate_from_body_rate(euler, omega_dot - W_dot @ euler_rate)
