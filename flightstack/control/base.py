@@ -26,13 +26,14 @@ the sensor noise; ``tests/control/test_base.py`` measures it against a fine inte
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
 
 from flightstack.estimation.direct import state_from_measurement
 from flightstack.messages import Reference, SensorData, State
-from flightstack.model.attitude import body_rate_from_euler_rate, rotation_from_euler
+from flightstack.model.attitude import body_rate_from_euler_rate
 from flightstack.model.dynamics import euler_acc_from_torque
 from flightstack.params import VehicleParams
 
@@ -43,7 +44,8 @@ Wrench = tuple[float, np.ndarray]
 def model_accelerations(params: VehicleParams, state: State, wrench: Wrench) -> tuple[np.ndarray, np.ndarray]:
     """(xi_ddot [m/s^2] world ENU, eta_ddot [rad/s^2]) of the model under ``wrench``."""
     thrust, torque = wrench
-    z_body = rotation_from_euler(state.euler)[:, 2]
+    phi, theta = state.euler[0], state.euler[1]
+    z_body = np.array([math.sin(theta), -math.sin(phi) * math.cos(theta), math.cos(phi) * math.cos(theta)])  # (1.5)
     acc = thrust / params.mass_kg * z_body - np.array([0.0, 0.0, params.gravity_m_s2])
     eta_acc = euler_acc_from_torque(params.inertia_kg_m2, state.euler, state.euler_rate, np.asarray(torque),
                                     params.inertia_inv_1_kg_m2)
