@@ -18,40 +18,21 @@ accel bias             0.02 m/s^2  drawn once at start
 
 The accelerometer measures specific force, R^T (a + g e_z) in body FLU: at rest it
 reads +g along body z.
+
+The noise settings (``SensorNoise``) live in ``flightstack.estimation.noise``: the vehicle's
+filters are designed from the same figures. They are imported here for the plant's use.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 
 import numpy as np
 
+from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import SensorData
 from flightstack.model.attitude import quat_multiply, rotation_from_quat
 from sitl.plant import Plant
-
-
-@dataclass(frozen=True)
-class SensorNoise:
-    pos_std_m: float = 0.01
-    vel_std_m_s: float = 0.05
-    att_std_rad: float = math.radians(0.5)
-    rate_std_rad_s: float = 0.01
-    gyro_std_rad_s: float = 0.01
-    gyro_bias_std_rad_s: float = 0.002
-    accel_std_m_s2: float = 0.05
-    accel_bias_std_m_s2: float = 0.02
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"SensorNoise.{f.name} must be finite and >= 0, got {v!r}")
-
-    @classmethod
-    def off(cls) -> "SensorNoise":
-        return cls(**{f.name: 0.0 for f in fields(cls)})
 
 
 class SensorModel:

@@ -88,6 +88,10 @@ class Controller(ABC):
     def predict(self, state: State, wrench: Wrench, dt_s: float) -> State:
         return predict_state(self.params, state, wrench, dt_s)
 
+    def applied(self, time_usec: int, wrench: Wrench) -> None:
+        """Told by the pipeline: the actuators hold ``wrench`` (what the mixer made of the request) from
+        ``time_usec`` on. The default has no use for it; a filter (``lqg``) needs it for its time update."""
+
     @abstractmethod
     def control(self, state: State, reference: Reference) -> Wrench:
         """The wrench to apply for ``reference`` from the state ``state``."""

@@ -83,4 +83,5 @@ class ControlPipeline:
         thrust, torque = c.control(state, self.references.at(apply_usec * 1e-6))
         out = self.mixer.allocate(thrust, torque)
         self.applied = (out.thrust, out.torque)
+        c.applied(apply_usec, self.applied)
         return Command(apply_usec, out.thrust, out.torque, out.rotor_speed, out.saturated)

@@ -1,0 +1,316 @@
+"""Jacobian linearization at hover with LQG, tracking by the thesis's scheme (thesis 2.2), in discrete time.
+
+**Linearization (2.19-2.28).** The 12-state x = (xi, xi_dot, eta, eta_dot) with
+u = (F, tau) moves by the model's right-hand side (2.26 with ERRATA 4, exact rotational
+dynamics: ``base.model_accelerations``)::
+
+    xi_ddot  = (F / m) [sin th, -sin ph cos th, cos ph cos th] - g e_z
+    eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot)
+
+At the trim point (2.27) x_0 = 0, u_0 = (m g, 0, 0, 0) its Jacobians are computed here by
+central differences (``hover_jacobians``); ``tests/control/test_lqg.py`` checks them
+against (2.28) written out by hand::
+
+    xi_ddot  = [g theta, -g phi, dF / m],   eta_ddot = J^-1 dtau
+
+The thesis's controlled model is the 9-state (xi_dot, eta, eta_dot) part (A_9, B_9), the
+filter's the 12-state (A~, B~) with the position integrators (2.42).
+
+**Checks (2.2.2).** rank ctrb(A_9, B_9) = 9, rank obsv(A_9, C_9) = 9 with C_9 of (2.29)
+(velocity and angles), rank obsv(A~, C~) = 12 for the filter's outputs (position,
+velocity, angles); the constructor raises ValueError otherwise.
+
+**Regulator.** K (4 x 9) from ``dlqr`` on the ZOH model at the loop rate (``dlqr_zoh``:
+A_9d - B_9d K stable), weights ``q`` (9) and ``r`` (4).
+
+**Tracking (2.40, 2.41, 2.2.4).** The controlled state is the deviation from the flatness
+reference with the position folded into the velocity error::
+
+    v_ref   = xi_d_dot + k (xi_d - xi)
+    delta^x = (xi_dot - v_ref, eta - eta_ref, eta_dot - eta_ref_dot) = T delta~x
+    T       = [[k I, I, 0, 0], [0, 0, I, 0], [0, 0, 0, I]]
+    u       = u_ref - K delta^x,   u_ref = (F_ref, tau_ref)
+
+with delta~x the filter's state (2.42). The thesis prints T with -k I; that contradicts
+its own v_ref (xi_dot - v_ref = (xi_dot - xi_d_dot) + k (xi - xi_d)) and would feed the
+position error back with the wrong sign, so the T here follows v_ref (a test shows both).
+The reference (eta_ref, eta_ref_dot, F_ref, tau_ref) is the flatness map's (3.10 with
+ERRATA 7, exact tau_ref): it is the operating-point feedforward of (2.41), what lets the
+hover-designed gain track at speed. Since the position enters only through v_ref, the
+real closed loop is the 12-state A~_d - B~_d K T; the constructor checks that it is stable
+too (too large a k breaks it, as the thesis warns). There is no integral action: a
+model error in mass leaves an altitude offset e_z = -dF / (K_F,vz k) (thesis 4.1.3, ERRATA 9).
+
+**Yaw.** (2.28) is the linearization at psi = 0. At a hover with yaw psi_0 only B changes:
+its torque block is W(0, psi_0)^-1 J^-1 = J^-1 N(psi_0) with N = J W(0, psi_0)^-1 J^-1
+(A does not depend on psi_0). The torque channel therefore works in the psi = 0
+coordinates: tau - tau_ref = N(psi_ref)^-1 (-K delta^x)_tau in the control law and
+N(psi_ref) (tau - tau_ref) into the filter. At psi_ref = 0 (the thesis's runs) N = I.
+
+**Estimation and the one-step delay (``estimation/kalman.py``).** Per tick the pipeline
+calls ``estimate`` (measurement taken at t_{k-1}), then ``predict`` if the delay
+compensation is on, then ``control`` (reference at t_k). The filter's time update
+happens exactly once per tick, inside ``estimate``: from its posterior at t_{k-2} with
+the wrench held over [t_{k-2}, t_{k-1}], then the measurement update at t_{k-1}.
+``predict`` does not touch the filter: it returns the time update's mean from t_{k-1} to
+t_k under the wrench it is given (the linear model of the filter, its reference moved
+on by its own derivatives) and remembers that wrench, which is the one the *next*
+``estimate`` needs. The pipeline also tells it, through ``applied`` after every mixer
+call, what the actuators hold; that overrides the rest. Called without a pipeline,
+``control``'s own record stands in: the request passed through a ``Mixer`` of the same
+parameters, i.e. what the rotors were told to produce.
+The reference at each measurement time comes from ``control``'s argument one tick
+earlier (the reference at its apply time t_k is the one at the next measurement's time).
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from flightstack.control.base import Controller, Wrench, model_accelerations, predict_state
+from flightstack.control.discretize import DiscreteDesign, dlqr_zoh, zoh
+from flightstack.estimation.kalman import (
+    ATT,
+    N_INPUT,
+    N_STATE,
+    POS,
+    RATE,
+    VEL,
+    YAW,
+    DeviationKalmanFilter,
+    ProcessNoise,
+    ReferencePoint,
+    augment,
+    difference,
+    measurement_covariance,
+    output_matrix,
+    wrap_angle,
+)
+from flightstack.estimation.noise import SensorNoise
+from flightstack.messages import Reference, SensorData, State
+from flightstack.model.attitude import (
+    body_rate_from_euler_rate,
+    euler_from_quat,
+    euler_rate_from_body_rate,
+    euler_rate_matrix,
+)
+from flightstack.model.mixer import Mixer
+from flightstack.params import VehicleParams
+
+DEFAULT_Q = (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 0.1, 0.1, 0.1)
+"""weights on delta^x = (xi_dot - v_ref [m/s] x3, eta - eta_ref [rad] x3, eta_dot - eta_ref_dot [rad/s] x3).
+With ``DEFAULT_R`` and k = 2 the slowest closed-loop poles (A~d - B~d K T, as s = ln z / dt) are the
+horizontal position pair at -1.8 +- 3.1j rad/s, the vertical velocity gain K_F,vz = 3.1 N/(m/s).
+Stiffer weights (20 on every velocity and angle) track no better under the default noise and lose
+the spiral at 4 m/s with mass and inertia +50 % (thrust saturates on the first ramp and the mixer
+gives up roll and pitch torque); these keep it."""
+DEFAULT_R = (1.0, 400.0, 400.0, 400.0)
+"""weights on (F - F_ref [N], tau - tau_ref [N m] x3)"""
+DEFAULT_K_REF = 2.0
+"""k of v_ref [1/s]: the position error's rate of return (thesis 2.2.4 leaves it free)"""
+C9 = np.hstack([np.eye(6), np.zeros((6, 3))])
+"""(2.29): velocity and angles measured, of (xi_dot, eta, eta_dot)"""
+
+
+def rhs(params: VehicleParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """F(x, u) of (2.19) for the 12-state, from the model (2.26 with ERRATA 4, exact rotation)."""
+    state = State(0, x[POS], x[VEL], x[ATT], x[RATE], np.zeros(3))
+    acc, eta_acc = model_accelerations(params, state, (float(u[0]), u[1:]))
+    return np.concatenate([x[VEL], acc, x[RATE], eta_acc])
+
+
+def hover_jacobians(params: VehicleParams, yaw: float = 0.0, step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) = (dF/dx, dF/du) (2.24) at the hover trim (2.27) with yaw ``yaw``, by central differences.
+
+    Steps are ``step`` times the variable's scale (1 for states, m g for the thrust, m g l for torques)."""
+    x0 = np.zeros(N_STATE)
+    x0[YAW] = yaw
+    u0 = np.array([params.weight_n, 0.0, 0.0, 0.0])
+    A = np.empty((N_STATE, N_STATE))
+    for i in range(N_STATE):
+        e = np.zeros(N_STATE)
+        e[i] = step
+        A[:, i] = (rhs(params, x0 + e, u0) - rhs(params, x0 - e, u0)) / (2 * step)
+    B = np.empty((N_STATE, N_INPUT))
+    scales = [params.weight_n] + [params.weight_n * params.arm_length_m] * 3
+    for i in range(N_INPUT):
+        e = np.zeros(N_INPUT)
+        e[i] = step * scales[i]
+        B[:, i] = (rhs(params, x0, u0 + e) - rhs(params, x0, u0 - e)) / (2 * e[i])
+    return A, B
+
+
+def tracking_transform(k_ref) -> np.ndarray:
+    """T (9 x 12) with delta^x = T delta~x, from v_ref = xi_d_dot + k (xi_d - xi) (2.2.4; see the module docstring)."""
+    k = np.broadcast_to(np.asarray(k_ref, float), (3,))
+    T = np.zeros((9, N_STATE))
+    T[0:3, POS] = np.diag(k)
+    T[0:3, VEL] = np.eye(3)
+    T[3:9, 6:12] = np.eye(6)
+    return T
+
+
+def _rank_check(name: str, M: np.ndarray, n: int) -> None:
+    rank = np.linalg.matrix_rank(M)
+    if rank < n:
+        raise ValueError(f"{name} has rank {rank} < {n}: the linearized model is not usable for LQG")
+
+
+class LQG(Controller):
+    """Thesis 2.2: hover Jacobians, discrete LQR on (2.40), Kalman filter on (2.42), tracking by (2.41).
+
+    Keywords: ``q`` (9) and ``r`` (4) the LQR weights (``DEFAULT_Q``, ``DEFAULT_R``),
+    ``k_ref`` k of v_ref [1/s] (scalar or per axis), ``noise`` the ``SensorNoise`` the
+    measurement covariance comes from (default ``SensorNoise()``), ``process_noise`` a
+    :class:`ProcessNoise` (densities of V).
+    """
+
+    name = "lqg"
+
+    def __init__(self, params: VehicleParams, rate_hz: float, *, q=DEFAULT_Q, r=DEFAULT_R, k_ref=DEFAULT_K_REF,
+                 noise=None, process_noise: ProcessNoise | None = None):
+        super().__init__(params, rate_hz)
+        if noise is None:
+            noise = SensorNoise()
+        k = np.broadcast_to(np.asarray(k_ref, float), (3,)).copy()
+        if not np.all(np.isfinite(k) & (k > 0)):
+            raise ValueError(f"k_ref must be positive, got {k_ref!r}")
+        self.noise = noise
+        self.process_noise = process_noise if process_noise is not None else ProcessNoise()
+
+        # linearization (2.24-2.28) and the checks of 2.2.2
+        A, B = hover_jacobians(params)
+        self.A, self.B = A, B
+        self.A9, self.B9 = A[3:, 3:], B[3:]
+        _rank_check("ctrb(A, B) of (2.28)", ct.ctrb(self.A9, self.B9), 9)
+        _rank_check("obsv(A, C) of (2.28, 2.29)", ct.obsv(self.A9, C9), 9)
+        self.A_aug, self.B_aug = augment(self.A9, self.B9)
+        _rank_check("obsv(A~, C~) of (2.42)", ct.obsv(self.A_aug, output_matrix()), N_STATE)
+
+        # regulator and tracking (2.40, 2.41)
+        self.lqr: DiscreteDesign = dlqr_zoh(self.A9, self.B9, np.diag(q), np.diag(r), self.period_s)
+        self.K = self.lqr.K
+        self.T = tracking_transform(k)
+        self.k_ref = k
+        self.KT = self.K @ self.T
+        Ad, Bd = zoh(self.A_aug, self.B_aug, self.period_s)
+        self.tracking_poles = np.linalg.eigvals(Ad - Bd @ self.KT)
+        radius = float(np.max(np.abs(self.tracking_poles)))
+        if radius >= 1.0:
+            raise ValueError(f"tracking closed loop A~d - B~d K T unstable (spectral radius {radius:.6f}): lower k_ref")
+
+        # the Kalman filter (2.42)
+        self.period_usec = round(self.period_s * 1e6)
+        self.R_meas = measurement_covariance(noise)
+        self.filter = DeviationKalmanFilter(self.A_aug, self.B_aug, self.process_noise.density(), self.R_meas,
+                                            self.period_usec)
+        self.inertia = params.inertia_kg_m2
+        self.inertia_inv = np.linalg.inv(self.inertia)
+        self.mixer = Mixer(params)
+        self._hover: Wrench = (params.weight_n, np.zeros(3))
+        self._applied: dict[int, Wrench] = {}
+        self._told: set[int] = set()
+        self._next_ref: tuple[int, ReferencePoint] | None = None
+        self._meas_usec: int | None = None
+
+    # --- the yaw coordinates of the torque channel ------------------------------------
+    def yaw_map(self, yaw: float) -> np.ndarray:
+        """N(psi) = J W(0, psi)^-1 J^-1: body torque -> the torque of the psi = 0 model (W(0, psi) is orthogonal)."""
+        return self.inertia @ euler_rate_matrix(0.0, yaw).T @ self.inertia_inv
+
+    def input_deviation(self, wrench: Wrench, ref: ReferencePoint) -> np.ndarray:
+        """delta~u (2.42) of an applied wrench, relative to ``ref``, in the psi = 0 coordinates."""
+        thrust, torque = wrench
+        du = np.empty(N_INPUT)
+        du[0] = thrust - ref.u[0]
+        du[1:] = self.yaw_map(ref.yaw) @ (np.asarray(torque, float) - ref.u[1:])
+        return du
+
+    # --- filter bookkeeping ------------------------------------------------------------
+    def applied(self, time_usec: int, wrench: Wrench) -> None:
+        """Hook: the actuators hold ``wrench`` from ``time_usec`` (until the next one); overrides the own record."""
+        self._applied[int(time_usec)] = (float(wrench[0]), np.asarray(wrench[1], float))
+        self._told.add(int(time_usec))
+
+    def _applied_at(self, time_usec: int) -> Wrench:
+        """The wrench in force at ``time_usec``: the latest applied at or before it (the hover before any)."""
+        held = [key for key in self._applied if key <= time_usec]
+        if not held:
+            return self._hover
+        latest = max(held)
+        for key in held:
+            if key < latest:
+                del self._applied[key]
+                self._told.discard(key)
+        return self._applied[latest]
+
+    def _initial_covariance(self) -> np.ndarray:
+        rate_std = max(getattr(self.noise, "rate_std_rad_s", 0.0), 0.05)
+        return np.diag(np.concatenate([np.diag(self.R_meas), np.full(3, rate_std**2)]))
+
+    def _start(self, x: np.ndarray, time_usec: int) -> None:
+        ref = ReferencePoint.hover(x[POS], float(x[YAW]), self.params.weight_n)
+        self.filter.initialize(x, self._initial_covariance(), ref, time_usec)
+        self._applied.clear()
+        self._told.clear()
+        self._next_ref = None
+        self._meas_usec = None
+
+    def reset(self, state: State) -> None:
+        """Start the filter at ``state`` (relative to the hover trim there, until a reference arrives)."""
+        self._start(np.concatenate([state.pos, state.vel, state.euler, state.euler_rate]), state.time_usec)
+
+    def _state(self, x: np.ndarray, time_usec: int) -> State:
+        euler = x[ATT].copy()
+        euler[2] = float(wrap_angle(euler[2]))
+        return State(int(time_usec), x[POS].copy(), x[VEL].copy(), euler, x[RATE].copy(),
+                     body_rate_from_euler_rate(euler, x[RATE]))
+
+    def estimate(self, measurement: SensorData) -> State:
+        """Filter step: time update to the measurement's time (once), then the measurement update (2.42)."""
+        m = measurement
+        euler = euler_from_quat(np.asarray(m.quat, float))
+        y = np.concatenate([m.pos, m.vel, euler])
+        t = int(m.time_usec)
+        f = self.filter
+        if not f.initialized:
+            rate = euler_rate_from_body_rate(euler, np.asarray(m.body_rate, float))
+            self._start(np.concatenate([y, rate]), t)
+        dt = t - f.time_usec
+        if dt < 0:
+            raise ValueError(f"measurement at {t} us is older than the filter's state at {f.time_usec} us")
+        if dt > 0:
+            u = self._applied_at(f.time_usec)
+            new_ref = self._next_ref[1] if self._next_ref is not None and self._next_ref[0] == t else None
+            f.time_update(self.input_deviation(u, f.ref), dt, new_ref)
+        f.measurement_update(y)
+        self._meas_usec = t
+        return self._state(f.mean, t)
+
+    def predict(self, state: State, wrench: Wrench, dt_s: float) -> State:
+        """Delay compensation: the filter's time update of the mean under ``wrench`` over dt_s (filter unchanged)."""
+        f = self.filter
+        dt_usec = round(dt_s * 1e6)
+        if not f.initialized or state.time_usec != f.time_usec:
+            return predict_state(self.params, state, wrench, dt_s)  # not the filter's estimate
+        self.applied(f.time_usec, wrench)  # held over [t_{k-1}, t_k]: what the next estimate's time update needs
+        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        dev = difference(x, f.ref.x)  # the filter's deviation when ``state`` is its estimate
+        x_next = f.propagated(self.input_deviation(wrench, f.ref), dt_usec, dev)
+        return self._state(x_next, state.time_usec + dt_usec)
+
+    # --- the control law (2.40, 2.41) ---------------------------------------------------
+    def control(self, state: State, reference: Reference) -> Wrench:
+        ref = ReferencePoint.from_reference(reference)
+        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        du = -self.KT @ difference(x, ref.x)  # -K T delta~x = -K delta^x
+        thrust = float(reference.thrust + du[0])
+        torque = reference.torque + np.linalg.solve(self.yaw_map(ref.yaw), du[1:])
+        if self._meas_usec is not None:
+            apply_usec = self._meas_usec + self.period_usec
+            self._next_ref = (apply_usec, ref)
+            if apply_usec not in self._told:
+                out = self.mixer.allocate(thrust, torque)
+                self._applied[apply_usec] = (out.thrust, out.torque)
+        return thrust, torque
