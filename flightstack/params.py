@@ -142,7 +142,7 @@ class VehicleParams:
     def to_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def scaled(self, *, mass: float = 1.0, inertia: float = 1.0) -> "VehicleParams":
+    def scaled(self, *, mass: float = 1.0, inertia: float = 1.0) -> VehicleParams:
         """A copy with mass and body inertia multiplied (robustness studies)."""
         return dataclasses.replace(
             self,

@@ -85,7 +85,6 @@ from flightstack.estimation.kalman import (
     difference,
     measurement_covariance,
     output_matrix,
-    wrap_angle,
 )
 from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import Reference, SensorData, State
@@ -94,6 +93,7 @@ from flightstack.model.attitude import (
     euler_from_quat,
     euler_rate_from_body_rate,
     euler_rate_matrix,
+    wrap_angle,
 )
 from flightstack.model.mixer import Mixer
 from flightstack.params import VehicleParams

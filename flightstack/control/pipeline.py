@@ -50,7 +50,7 @@ class ReferenceTable:
         self._rows = [_row(stacked, k, Reference) for k in range(n)]
 
     def at(self, time_s: float) -> Reference:
-        k = int(round(time_s * self.rate_hz))
+        k = round(time_s * self.rate_hz)
         return self._rows[min(max(k, 0), len(self._rows) - 1)]
 
 

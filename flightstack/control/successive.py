@@ -35,6 +35,7 @@ import numpy as np
 from flightstack.control.base import Controller, Wrench
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh, zoh
 from flightstack.messages import Reference, State
+from flightstack.model.attitude import wrap_angle
 from flightstack.model.dynamics import torque_from_euler
 from flightstack.params import VehicleParams
 
@@ -49,10 +50,6 @@ DEFAULT_R = (1.0, 1.0, 1.0)
 """outer-loop weights mu_1..mu_3 on r_hat [per (m/s^2)^2]"""
 DEFAULT_RHO = 0.2
 """inner loop 1 / rho = 5 times faster than the outer (k_2,eta = 31.6 1/s, 22 rad/s)"""
-
-
-def wrap_angle(a):
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def thrust_and_attitude(params: VehicleParams, r: np.ndarray, yaw: float) -> tuple[float, np.ndarray]:

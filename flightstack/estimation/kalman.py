@@ -50,6 +50,7 @@ import scipy.linalg
 from filterpy.kalman import KalmanFilter
 
 from flightstack.control.discretize import zoh
+from flightstack.model.attitude import wrap_angle
 
 POS, VEL, ATT, RATE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 """index ranges of xi, xi_dot, eta, eta_dot in the 12-state"""
@@ -59,11 +60,6 @@ N_STATE, N_OUTPUT, N_INPUT = 12, 9, 4
 
 MIN_STD = (1e-4, 1e-3, 1e-4)
 """floors of the measurement stds (position [m], velocity [m/s], attitude [rad])"""
-
-
-def wrap_angle(a):
-    """a wrapped to [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def output_matrix() -> np.ndarray:

@@ -66,6 +66,7 @@ from numpy.typing import ArrayLike
 from pymavlink import mavutil, mavwp
 
 from flightstack.mission.geodesy import enu_to_geodetic, geodetic_to_enu
+from flightstack.model.attitude import wrap_angle
 
 HEADER = "QGC WPL 110"
 """first line of a QGC WPL 110 file"""
@@ -147,12 +148,6 @@ class WaypointList:
         return (self.source == other.source and self.home == other.home
                 and np.array_equal(self.positions, other.positions)
                 and np.array_equal(self.yaws, other.yaws, equal_nan=True))
-
-
-def wrap_angle(angle_rad: ArrayLike) -> np.ndarray:
-    """``angle_rad`` [rad] wrapped to (-pi, pi]; NaN stays NaN."""
-    a = np.asarray(angle_rad, dtype=float)
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 def heading_deg_to_yaw(heading_deg: ArrayLike) -> np.ndarray:

@@ -29,6 +29,11 @@ SINGULAR_COS_THETA = 1e-9
 """|cos theta| below this is treated as the rate map's singularity."""
 
 
+def wrap_angle(angle_rad):
+    """``angle_rad`` [rad] (scalar or array) wrapped to (-pi, pi]; NaN stays NaN."""
+    return np.pi - np.mod(np.pi - np.asarray(angle_rad, dtype=float), 2.0 * np.pi)
+
+
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
