@@ -16,7 +16,13 @@ Rows:
 * planning: ``plan(...)`` for the ``spiral`` scenario (129 waypoints) and for a seeded
   50-waypoint random walk, with each planner at its fastest feasible plan (the searches
   included), best of three; then one ``sample(t)`` call on each planned trajectory, and
-  the cost per time of a vectorized call with 10 000 times.
+  the cost per time of a vectorized call with 10 000 times;
+* control step: one tick of each controller's pipeline (estimate, delay-compensation
+  predictor, reference lookup, control law, mixer) inside the in-process closed loop on
+  ``spiral`` at 4 m/s with sensor noise, median and 99th percentile over the run, and that
+  run's real-time factor (plant, sensors and logging included); the references are
+  computed once per run in one vectorized pass (trajectory sample and flatness map), whose
+  cost is shown per tick as its own row.
 """
 
 from __future__ import annotations
@@ -133,6 +139,29 @@ def planning_rows(repeat: int) -> dict[str, float]:
     return rows
 
 
+def control_rows() -> dict[str, float]:
+    from flightstack.control.pipeline import ReferenceTable
+    from flightstack.control.registry import CONTROLLERS
+    from flightstack.mission.scenarios import load_scenario
+    from flightstack.model.flatness import FlatnessMap
+    from flightstack.params import VehicleParams
+    from flightstack.trajectory.planning import plan
+    from sitl.batch import run_closed_loop
+
+    p = VehicleParams()
+    traj = plan("spline", load_scenario("spiral")[1].positions, p, speed_m_s=4.0).trajectory
+    rows: dict[str, float] = {}
+    for name in CONTROLLERS:
+        s = run_closed_loop(name, traj, p).summary()
+        rows[f"step_{name}_median_us"] = s["step_us_median"]
+        rows[f"step_{name}_p99_us"] = s["step_us_p99"]
+        rows[f"loop_{name}_rtf"] = s["real_time_factor"]
+    t0 = time.perf_counter()
+    table = ReferenceTable(traj, FlatnessMap(p), 250.0)
+    rows["reference_table_per_tick_us"] = (time.perf_counter() - t0) / len(table._rows) * 1e6
+    return rows
+
+
 def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
     """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
     f = k * omega**2
@@ -207,6 +236,11 @@ ROWS = [
       for planner in ("spline", "linear", "minsnap")],
     *[(f"trajectory sample, {planner} on spiral, per time of 10 000", f"sample_many_{planner}_us", "us")
       for planner in ("spline", "linear", "minsnap")],
+    *[row for name in ("successive", "lqg", "feedback_lin", "geometric") for row in (
+        (f"control step, {name}, median (spiral 4 m/s, noise)", f"step_{name}_median_us", "us"),
+        (f"control step, {name}, 99th percentile", f"step_{name}_p99_us", "us"),
+        (f"closed loop real-time factor, {name}", f"loop_{name}_rtf", "x"))],
+    ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
 ]
 
 
@@ -216,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer steps (for a smoke run)")
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
-    results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3)}
+    results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3),
+               **control_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))
