@@ -23,11 +23,13 @@ import numpy as np
 
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.control.registry import make_controller
+from flightstack.estimation.direct import state_from_measurement
 from flightstack.model.attitude import quat_from_euler
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory
 from sitl.plant import Plant
-from sitl.sensors import SensorModel, SensorNoise
+from flightstack.estimation.noise import SensorNoise
+from sitl.sensors import SensorModel
 
 LOST_ERROR_M = 5.0
 """position error beyond which control counts as lost [m]"""
@@ -107,8 +109,8 @@ def run_closed_loop(
     yaw0 = float(start.yaw)
     hover = truth.omega_hover_rad_s
     plant.reset(pos=start.pos, quat=quat_from_euler(np.array([0.0, 0.0, yaw0])), rotor_speed=[hover] * 4)
-    ctrl_start = ctrl.estimate(sensors.sample(plant))
-    pipeline.reset(ctrl_start, (model.weight_n, np.zeros(3)))
+    # the controller starts from the first measurement, read directly (its own estimate() may be stateful)
+    pipeline.reset(state_from_measurement(sensors.sample(plant)), (model.weight_n, np.zeros(3)))
     # before the first tick the actuators hold the model's hover command
     cmd = pipeline.mixer.allocate(model.weight_n, np.zeros(3)).rotor_speed
 
