@@ -17,6 +17,9 @@ Rows:
   50-waypoint random walk, with each planner at its fastest feasible plan (the searches
   included), best of three; then one ``sample(t)`` call on each planned trajectory, and
   the cost per time of a vectorized call with 10 000 times;
+* link codec: one tick's MAVLink traffic encoded and decoded in process (no sockets):
+  sitl to vehicle HIL_SENSOR + ODOMETRY (to ``SensorData``), vehicle to sitl
+  HIL_ACTUATOR_CONTROLS (to rotor commands);
 * control step: one tick of each controller's pipeline (estimate, delay-compensation
   predictor, reference lookup, control law, mixer) inside the in-process closed loop on
   ``spiral`` at 4 m/s with sensor noise, median and 99th percentile over the run, and that
@@ -162,6 +165,31 @@ def control_rows() -> dict[str, float]:
     return rows
 
 
+def link_rows() -> dict[str, float]:
+    from flightstack.estimation.noise import SensorNoise
+    from flightstack.link.hil import actuator_message, new_link, rotor_command, sensor_data, sensor_messages
+    from flightstack.messages import SensorData
+    from flightstack.model.attitude import quat_from_euler
+
+    sitl, vehicle = new_link(1, 200), new_link(1, 1)
+    noise = SensorNoise()
+    sample = SensorData(123_456, np.array([0.01, -0.02, 0.3]), np.array([0.5, -0.4, 9.7]), np.array([1.0, 2.0, 3.0]),
+                        np.array([1.0, -2.0, 0.5]), quat_from_euler(np.array([0.1, -0.2, 0.7])),
+                        np.array([0.2, -0.1, 0.05]))
+
+    def down():
+        hil, odo = sensor_messages(sample, noise)
+        a, b = vehicle.parse_buffer(hil.pack(sitl) + odo.pack(sitl))
+        return sensor_data(a, b)
+
+    def up():
+        (msg,) = sitl.parse_buffer(actuator_message(np.full(4, 200.0), 296.2, 123_456, armed=True,
+                                                    lockstep=True).pack(vehicle))
+        return rotor_command(msg, 296.2)
+
+    return {"link_down_us": _median_us(down, 2000), "link_up_us": _median_us(up, 2000)}
+
+
 def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
     """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
     f = k * omega**2
@@ -241,6 +269,8 @@ ROWS = [
         (f"control step, {name}, 99th percentile", f"step_{name}_p99_us", "us"),
         (f"closed loop real-time factor, {name}", f"loop_{name}_rtf", "x"))],
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
+    ("link codec, HIL_SENSOR + ODOMETRY out and decoded", "link_down_us", "us"),
+    ("link codec, HIL_ACTUATOR_CONTROLS back and decoded", "link_up_us", "us"),
 ]
 
 
@@ -251,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
     results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3),
-               **control_rows()}
+               **control_rows(), **link_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))

@@ -1,0 +1,1 @@
+"""Links: MAVLink to the simulator (HIL) and, later, to the ground station."""

@@ -1,0 +1,149 @@
+"""The sitl boundary in MAVLink 2 (after PX4's simulator interface): one conversion module, both ways.
+
+Inside the stack everything is world ENU / body FLU (docs/frames.md); on the wire it is
+NED / FRD, with the field meanings of ``common.xml``:
+
+* ``HIL_SENSOR`` (sitl -> vehicle): ``xacc..zacc`` the IMU's specific force [m/s^2] and
+  ``xgyro..zgyro`` its rate [rad/s], body FRD (at rest the accelerometer reads -g on z);
+  ``fields_updated`` = ``HIL_SENSOR_UPDATED_FIELDS`` (accel and gyro; no magnetometer or
+  baro is simulated, those fields are 0).
+* ``ODOMETRY`` (sitl -> vehicle): the pose/twist measurement. ``frame_id``
+  ``MAV_FRAME_LOCAL_NED``, ``child_frame_id`` ``MAV_FRAME_BODY_FRD``; ``x, y, z`` the
+  position [m] NED; ``q`` (w, x, y, z) the body-FRD-to-NED attitude; ``vx, vy, vz`` the
+  velocity [m/s] **in the child frame** (body FRD); ``rollspeed..yawspeed`` [rad/s] body
+  FRD; ``pose_covariance`` and ``velocity_covariance`` the upper-right triangles (21 values,
+  row-major) of the 6x6 covariances of (x, y, z, roll, pitch, yaw) and (vx, vy, vz,
+  rollspeed, pitchspeed, yawspeed), diagonal, from the noise settings;
+  ``estimator_type`` ``MAV_ESTIMATOR_TYPE_MOCAP``. Fields are float32 on the wire.
+* ``HIL_ACTUATOR_CONTROLS`` (vehicle -> sitl): ``controls[0..3]`` the rotor speed commands
+  normalized by omega_max (in [0, 1] of the field's -1..1), the rest 0; ``mode`` has
+  ``MAV_MODE_FLAG_SAFETY_ARMED`` when armed; bit 0 of ``flags`` set in lockstep (as PX4
+  does); ``time_usec`` the time of the sensor sample it answers, so the sitl can match
+  it, while the command takes effect one period later.
+* ``HIL_STATE_QUATERNION`` (sitl -> log): the truth, never read by the estimator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.estimation.noise import SensorNoise
+from flightstack.messages import SensorData
+from flightstack.model.attitude import rotation_from_quat
+from flightstack.model.frames import (
+    enu_to_ned,
+    flu_to_frd,
+    frd_to_flu,
+    ned_to_enu,
+    quat_enu_flu_to_ned_frd,
+    quat_ned_frd_to_enu_flu,
+)
+
+HIL_SENSOR_UPDATED_FIELDS = 0b111111
+"""bits 0-2 accel, 3-5 gyro (HIL_SENSOR_UPDATED_FLAGS)"""
+LOCKSTEP_FLAG = 1
+"""bit 0 of HIL_ACTUATOR_CONTROLS.flags: lockstep"""
+ROTORS = 4
+
+
+def _upper_triangle_diagonal(diag: np.ndarray) -> list[float]:
+    """The 21 upper-right-triangle entries (row-major) of diag(d) for a 6x6 matrix."""
+    out = []
+    for i in range(6):
+        out.extend([float(diag[i])] + [0.0] * (5 - i))
+    return out
+
+
+def _diagonal_of_upper_triangle(values) -> np.ndarray:
+    idx, d = 0, []
+    for i in range(6):
+        d.append(values[idx])
+        idx += 6 - i
+    return np.array(d, dtype=float)
+
+
+def sensor_messages(sample: SensorData, noise: SensorNoise) -> tuple:
+    """(HIL_SENSOR, ODOMETRY) carrying ``sample`` (the sensor-side encoder)."""
+    accel = flu_to_frd(np.asarray(sample.accel, float))
+    gyro = flu_to_frd(np.asarray(sample.gyro, float))
+    hil = mavlink.MAVLink_hil_sensor_message(
+        sample.time_usec, *accel, *gyro, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, HIL_SENSOR_UPDATED_FIELDS)
+    q_ned_frd = quat_enu_flu_to_ned_frd(np.asarray(sample.quat, float))
+    R_ned_frd = rotation_from_quat(q_ned_frd)
+    v_frd = R_ned_frd.T @ enu_to_ned(np.asarray(sample.vel, float))
+    pos = enu_to_ned(np.asarray(sample.pos, float))
+    rate = flu_to_frd(np.asarray(sample.body_rate, float))
+    pose_cov = _upper_triangle_diagonal(np.array([noise.pos_std_m] * 3 + [noise.att_std_rad] * 3) ** 2)
+    vel_cov = _upper_triangle_diagonal(np.array([noise.vel_std_m_s] * 3 + [noise.rate_std_rad_s] * 3) ** 2)
+    odo = mavlink.MAVLink_odometry_message(
+        sample.time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos, list(q_ned_frd), *v_frd,
+        *rate, pose_cov, vel_cov, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+    return hil, odo
+
+
+def sensor_data(hil, odometry) -> SensorData:
+    """The ``SensorData`` that a HIL_SENSOR and an ODOMETRY of the same time carry (the vehicle-side decoder).
+
+    Raises ValueError if their times differ or the frames are not the documented ones."""
+    if hil.time_usec != odometry.time_usec:
+        raise ValueError(f"HIL_SENSOR at {hil.time_usec} us and ODOMETRY at {odometry.time_usec} us do not match")
+    if (odometry.frame_id, odometry.child_frame_id) != (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD):
+        raise ValueError(f"ODOMETRY frames {odometry.frame_id}/{odometry.child_frame_id}: expected LOCAL_NED/BODY_FRD")
+    q_ned_frd = np.array(odometry.q, dtype=float)
+    q_ned_frd /= np.linalg.norm(q_ned_frd)  # float32 on the wire
+    v_ned = rotation_from_quat(q_ned_frd) @ np.array([odometry.vx, odometry.vy, odometry.vz])
+    return SensorData(
+        time_usec=int(hil.time_usec),
+        gyro=frd_to_flu(np.array([hil.xgyro, hil.ygyro, hil.zgyro])),
+        accel=frd_to_flu(np.array([hil.xacc, hil.yacc, hil.zacc])),
+        pos=ned_to_enu(np.array([odometry.x, odometry.y, odometry.z])),
+        vel=ned_to_enu(v_ned),
+        quat=quat_ned_frd_to_enu_flu(q_ned_frd),
+        body_rate=frd_to_flu(np.array([odometry.rollspeed, odometry.pitchspeed, odometry.yawspeed])),
+    )
+
+
+def noise_from_odometry(odometry) -> tuple[np.ndarray, np.ndarray]:
+    """(pose variances (6,), velocity variances (6,)) an ODOMETRY message states."""
+    return _diagonal_of_upper_triangle(odometry.pose_covariance), _diagonal_of_upper_triangle(
+        odometry.velocity_covariance)
+
+
+def actuator_message(rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
+                     lockstep: bool):
+    """HIL_ACTUATOR_CONTROLS with the rotor commands normalized by omega_max (the vehicle-side encoder)."""
+    w = np.asarray(rotor_speed_rad_s, float)
+    if w.shape != (ROTORS,) or not np.all(np.isfinite(w)):
+        raise ValueError(f"need {ROTORS} finite rotor speeds, got {rotor_speed_rad_s!r}")
+    controls = [float(np.clip(x / omega_max_rad_s, 0.0, 1.0)) for x in w] + [0.0] * 12
+    mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+    return mavlink.MAVLink_hil_actuator_controls_message(int(answers_usec), controls, mode,
+                                                        LOCKSTEP_FLAG if lockstep else 0)
+
+
+def rotor_command(msg, omega_max_rad_s: float) -> tuple[np.ndarray, bool]:
+    """(rotor speed commands [rad/s] (4,), armed) from a HIL_ACTUATOR_CONTROLS (the sitl-side decoder).
+
+    Unarmed, or with a control outside [0, 1] or not finite, the command is all zeros (motors
+    stopped) and ValueError names the bad field, so the caller can report it and hold safe."""
+    armed = bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    c = np.array(msg.controls[:ROTORS], dtype=float)
+    if not np.all(np.isfinite(c)) or np.any(c < 0.0) or np.any(c > 1.0):
+        raise ValueError(f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {c.tolist()} outside [0, 1]")
+    return (c * omega_max_rad_s if armed else np.zeros(ROTORS)), armed
+
+
+def truth_message(time_usec: int, quat_enu_flu: np.ndarray, body_rate_flu: np.ndarray):
+    """HIL_STATE_QUATERNION with the true attitude and body rate (position fields unused: local sim)."""
+    q = quat_enu_flu_to_ned_frd(np.asarray(quat_enu_flu, float))
+    p, qq, r = flu_to_frd(np.asarray(body_rate_flu, float))
+    return mavlink.MAVLink_hil_state_quaternion_message(int(time_usec), list(q), p, qq, r, 0, 0, 0, 0, 0, 0, 0, 0,
+                                                        0, 0, 0)
+
+
+def new_link(system_id: int, component_id: int) -> mavlink.MAVLink:
+    """A MAVLink 2 encoder/decoder without a file: ``pack`` for bytes, ``parse_buffer`` for messages."""
+    mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+    mav.robust_parsing = True
+    return mav

@@ -1,0 +1,106 @@
+"""The sitl boundary's messages: both directions, through real MAVLink 2 bytes."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.estimation.noise import SensorNoise
+from flightstack.link.hil import (
+    HIL_SENSOR_UPDATED_FIELDS,
+    LOCKSTEP_FLAG,
+    actuator_message,
+    new_link,
+    noise_from_odometry,
+    rotor_command,
+    sensor_data,
+    sensor_messages,
+    truth_message,
+)
+from flightstack.messages import SensorData
+from flightstack.model.attitude import quat_from_euler
+
+SITL, VEHICLE = new_link(1, 200), new_link(1, 1)
+NOISE = SensorNoise()
+W_MAX = 296.2
+
+
+def wire(msg, sender=SITL, receiver=VEHICLE):
+    """Encode to bytes as the sender would, decode as the receiver would."""
+    out = receiver.parse_buffer(msg.pack(sender))
+    assert out and len(out) == 1
+    return out[0]
+
+
+def sample(euler=(0.1, -0.2, 0.7), vel=(1.0, -2.0, 0.5)):
+    return SensorData(123_456, np.array([0.01, -0.02, 0.3]), np.array([0.5, -0.4, 9.7]), np.array([1.0, 2.0, 3.0]),
+                      np.asarray(vel, float), quat_from_euler(np.asarray(euler, float)), np.array([0.2, -0.1, 0.05]))
+
+
+vec = st.lists(st.floats(-50, 50), min_size=3, max_size=3).map(np.array)
+angles = st.tuples(st.floats(-1.4, 1.4), st.floats(-1.4, 1.4), st.floats(-3.1, 3.1))
+
+
+@given(pos=vec, vel=vec, rate=vec, euler=angles)
+def test_a_sample_survives_the_wire_to_float32_precision(pos, vel, rate, euler):
+    s = SensorData(10_000, rate * 0.1, vel * 0.2, pos, vel, quat_from_euler(np.array(euler)), rate * 0.1)
+    hil, odo = (wire(m) for m in sensor_messages(s, NOISE))
+    back = sensor_data(hil, odo)
+    assert back.time_usec == s.time_usec
+    for f in ("gyro", "accel", "pos", "vel", "body_rate"):
+        assert np.allclose(getattr(back, f), getattr(s, f), rtol=1e-6, atol=1e-5), f
+    assert abs(abs(np.dot(back.quat, s.quat)) - 1.0) < 1e-6
+
+
+def test_fields_mean_what_common_xml_says():
+    s = sample(euler=(0.0, 0.0, 0.0), vel=(1.0, 0.0, 0.0))  # nose east, flying east
+    hil, odo = (wire(m) for m in sensor_messages(s, NOISE))
+    assert hil.fields_updated == HIL_SENSOR_UPDATED_FIELDS
+    assert hil.zacc == pytest.approx(-9.7, rel=1e-6)  # FRD: specific force up reads negative z
+    assert (odo.frame_id, odo.child_frame_id) == (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD)
+    assert (odo.x, odo.y, odo.z) == pytest.approx((2.0, 1.0, -3.0))  # NED: north, east, down
+    assert odo.vx == pytest.approx(1.0) and abs(odo.vy) < 1e-6  # body FRD: straight ahead
+    # nose east: yaw of 90 degrees in NED, i.e. q = (cos 45, 0, 0, sin 45)
+    assert np.allclose(odo.q, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], atol=1e-6)
+    pose_var, vel_var = noise_from_odometry(odo)
+    assert np.allclose(pose_var, [1e-4] * 3 + [math.radians(0.5) ** 2] * 3, rtol=1e-5)
+    assert np.allclose(vel_var, [0.05**2] * 3 + [1e-4] * 3, rtol=1e-5)
+
+
+def test_mismatched_or_misframed_odometry_is_refused():
+    hil, odo = (wire(m) for m in sensor_messages(sample(), NOISE))
+    later = wire(sensor_messages(SensorData(**{**sample().__dict__, "time_usec": 999}), NOISE)[1])
+    with pytest.raises(ValueError, match="do not match"):
+        sensor_data(hil, later)
+    odo.child_frame_id = mavlink.MAV_FRAME_BODY_FLU if hasattr(mavlink, "MAV_FRAME_BODY_FLU") else 99
+    with pytest.raises(ValueError, match="BODY_FRD"):
+        sensor_data(hil, odo)
+
+
+def test_actuator_commands_round_trip_and_carry_the_answered_time():
+    w = np.array([150.0, 200.0, 250.0, 296.2])
+    msg = wire(actuator_message(w, W_MAX, 123_456, armed=True, lockstep=True), VEHICLE, SITL)
+    assert msg.time_usec == 123_456 and msg.flags & LOCKSTEP_FLAG
+    assert msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    back, armed = rotor_command(msg, W_MAX)
+    assert armed and np.allclose(back, w, rtol=1e-6) and all(c == 0 for c in msg.controls[4:])
+
+
+def test_disarmed_means_motors_stopped_and_bad_controls_are_refused():
+    msg = wire(actuator_message(np.full(4, 200.0), W_MAX, 0, armed=False, lockstep=False), VEHICLE, SITL)
+    back, armed = rotor_command(msg, W_MAX)
+    assert not armed and not np.any(back) and not msg.flags & LOCKSTEP_FLAG
+    bad = mavlink.MAVLink_hil_actuator_controls_message(0, [1.5] + [0.0] * 15, mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 1)
+    with pytest.raises(ValueError, match="outside"):
+        rotor_command(wire(bad, VEHICLE, SITL), W_MAX)
+    with pytest.raises(ValueError, match="finite"):
+        actuator_message(np.array([1.0, np.nan, 1.0, 1.0]), W_MAX, 0, armed=True, lockstep=True)
+
+
+def test_truth_goes_out_in_ned_frd():
+    msg = wire(truth_message(5, quat_from_euler(np.array([0.0, 0.0, 0.0])), np.array([0.0, 0.0, 1.0])))
+    assert np.allclose(msg.attitude_quaternion, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], atol=1e-6)
+    assert msg.yawspeed == pytest.approx(-1.0)  # FLU +z (counter-clockwise from above) is FRD -z
