@@ -5,7 +5,8 @@ the pipeline turns that sample into the command for t_{k+1} (one sample of compu
 delay); meanwhile the plant runs [t_k, t_{k+1}] under the command computed one tick
 earlier, held (zero-order hold). The vehicle starts hovering at rest at the trajectory's
 first point (the thesis's runs), its rotors at the true hover speed, and flies the
-trajectory and then ``settle_s`` of hover at its end.
+trajectory and then ``settle_s`` of hover at its end. The plant side is ``world.py``,
+shared with the sitl server.
 
 The controller sees only the sensors and its own model; mass and inertia errors are
 made in the *plant* (``mass_scale``, ``inertia_scale``), the model keeps the nominal
@@ -24,12 +25,11 @@ import numpy as np
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.control.registry import make_controller
 from flightstack.estimation.direct import state_from_measurement
-from flightstack.model.attitude import quat_from_euler
+from flightstack.estimation.noise import SensorNoise
+from flightstack.link.hil import WireCodec
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory
-from sitl.plant import Plant
-from flightstack.estimation.noise import SensorNoise
-from sitl.sensors import SensorModel
+from sitl.world import World
 
 LOST_ERROR_M = 5.0
 """position error beyond which control counts as lost [m]"""
@@ -95,24 +95,20 @@ def run_closed_loop(
     seed: int = 0,
     settle_s: float = 3.0,
     weights: dict | None = None,
+    through_link: bool = False,
 ) -> RunResult:
-    """Fly ``trajectory`` with the controller named ``controller`` (see ``registry``)."""
+    """Fly ``trajectory`` with the controller named ``controller`` (see ``registry``).
+
+    ``through_link``: pass every sample and command through the MAVLink HIL messages
+    (encoded and decoded, no sockets), as the two-process stack does."""
     model = params if params is not None else VehicleParams()
-    truth = model.scaled(mass=mass_scale, inertia=inertia_scale)
-    rng = np.random.default_rng(seed)
-    plant = Plant(truth, rng=rng)
-    sensors = SensorModel(noise if noise is not None else SensorNoise(), rng)
     ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
     pipeline = ControlPipeline(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
-
     start = trajectory.sample(0.0)
-    yaw0 = float(start.yaw)
-    hover = truth.omega_hover_rad_s
-    plant.reset(pos=start.pos, quat=quat_from_euler(np.array([0.0, 0.0, yaw0])), rotor_speed=[hover] * 4)
-    # the controller starts from the first measurement, read directly (its own estimate() may be stateful)
-    pipeline.reset(state_from_measurement(sensors.sample(plant)), (model.weight_n, np.zeros(3)))
-    # before the first tick the actuators hold the model's hover command
-    cmd = pipeline.mixer.allocate(model.weight_n, np.zeros(3)).rotor_speed
+    world = World(model, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
+                  noise=noise, seed=seed)
+    plant = world.plant
+    link = WireCodec(model.omega_max_rad_s, world.noise) if through_link else None
 
     period_us = pipeline.period_usec
     n = int(math.ceil((trajectory.duration + settle_s) * 1e6 / period_us)) + 1
@@ -136,18 +132,22 @@ def run_closed_loop(
         if plant.on_ground and k > 0:
             completed, reason = False, f"hit the ground at t = {t[k]:.3f} s"
             break
-        m = sensors.sample(plant)
+        m = world.sample()
+        if link is not None:
+            m = link.sensors(m)
+        if k == 0:  # the controller starts from the first measurement, read directly
+            pipeline.reset(state_from_measurement(m))
         c0 = time.perf_counter_ns()
         command = pipeline.tick(m)
         step_us[k] = (time.perf_counter_ns() - c0) / 1e3
-        rcmd[k] = cmd
+        answer = command.rotor_speed if link is None else link.actuators(command.rotor_speed, m.time_usec)
+        rcmd[k] = world.held
         try:
-            plant.step(cmd, period_us)
+            world.advance(period_us, answer)
         except (ValueError, FloatingPointError) as exc:
             completed, reason = False, f"plant: {exc}"
             break
         sat[k] = command.saturated
-        cmd = command.rotor_speed
     else:
         k = n
     wall = time.perf_counter() - wall0

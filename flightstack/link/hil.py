@@ -147,3 +147,26 @@ def new_link(system_id: int, component_id: int) -> mavlink.MAVLink:
     mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
     mav.robust_parsing = True
     return mav
+
+
+class WireCodec:
+    """Both ends of the HIL link in one process: every sample and command through real MAVLink 2 bytes.
+
+    The in-process loop uses it to see exactly what the two-process stack sees (float32 fields,
+    normalized rotor commands), so both give the same flight.
+    """
+
+    def __init__(self, omega_max_rad_s: float, noise: SensorNoise):
+        self.omega_max = omega_max_rad_s
+        self.noise = noise
+        self.sitl, self.vehicle = new_link(1, 200), new_link(1, 1)
+
+    def sensors(self, sample: SensorData) -> SensorData:
+        hil, odo = sensor_messages(sample, self.noise)
+        a, b = self.vehicle.parse_buffer(hil.pack(self.sitl) + odo.pack(self.sitl))
+        return sensor_data(a, b)
+
+    def actuators(self, rotor_speed: np.ndarray, answers_usec: int) -> np.ndarray:
+        msg = actuator_message(rotor_speed, self.omega_max, answers_usec, armed=True, lockstep=True)
+        (back,) = self.sitl.parse_buffer(msg.pack(self.vehicle))
+        return rotor_command(back, self.omega_max)[0]

@@ -1,0 +1,46 @@
+"""The plant side of a closed loop: truth plant and sensors, shared by ``batch.py`` and ``server.py``.
+
+One seeded generator feeds the plant and the sensors, in the same order in both, so a
+seed gives the same flight in process and across the MAVLink link. The vehicle starts at
+rest at ``start_pos``, level with yaw ``start_yaw``, its rotors at the true hover speed;
+until the first command arrives the rotors hold that speed.
+
+Timing (one sample of computation delay, zero-order hold): at t_k the sensors give the
+sample m_k; the vehicle's answer to it takes effect at t_{k+1}. ``advance(answer)`` runs
+[t_k, t_{k+1}] under the command held so far (the answer to m_{k-1}), then holds
+``answer``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flightstack.estimation.noise import SensorNoise
+from flightstack.messages import SensorData
+from flightstack.model.attitude import quat_from_euler
+from flightstack.params import VehicleParams
+from sitl.plant import Plant
+from sitl.sensors import SensorModel
+
+
+class World:
+    def __init__(self, params: VehicleParams, start_pos, start_yaw: float = 0.0, *, mass_scale: float = 1.0,
+                 inertia_scale: float = 1.0, noise: SensorNoise | None = None, seed: int = 0):
+        self.truth = params.scaled(mass=mass_scale, inertia=inertia_scale)
+        rng = np.random.default_rng(seed)
+        self.plant = Plant(self.truth, rng=rng)
+        self.noise = noise if noise is not None else SensorNoise()
+        self.sensors = SensorModel(self.noise, rng)
+        hover = self.truth.omega_hover_rad_s
+        self.plant.reset(pos=np.asarray(start_pos, float), quat=quat_from_euler(np.array([0.0, 0.0, start_yaw])),
+                         rotor_speed=[hover] * 4)
+        self.held = np.full(4, hover)
+        """rotor speed commands [rad/s] the actuators hold now"""
+
+    def sample(self) -> SensorData:
+        return self.sensors.sample(self.plant)
+
+    def advance(self, period_usec: int, answer: np.ndarray) -> None:
+        """Run one period under the held command, then hold ``answer`` (the reply to this period's sample)."""
+        self.plant.step(self.held, period_usec)
+        self.held = np.asarray(answer, float)
