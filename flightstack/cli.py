@@ -5,7 +5,11 @@
                      [--home LAT,LON,ALT] [--tilt-max DEG] [--rotor-margin F] [--config FILE]
                      [--json] [--plot FILE.png]
 
-Exit status: 0 done (``plan``: feasible), 1 infeasible or refused, 2 bad input.
+    flightstack run (--scenario NAME | --mission FILE) --autostart [--controller NAME] [--planner P]
+                    [--speed V | --time T] [--sitl HOST:PORT] [--rate HZ] [--delay-comp on|off]
+                    [--sensor-timeout S] [--settle S] [--log FILE.csv] [--json]
+
+Exit status: 0 done (``plan``: feasible), 1 infeasible or refused, 2 bad input, 3 failsafe.
 """
 
 from __future__ import annotations
@@ -127,6 +131,55 @@ def _plan(args: argparse.Namespace) -> int:
     return 0 if report.feasible else EXIT_INFEASIBLE
 
 
+def _run(args: argparse.Namespace) -> int:
+    from flightstack.control.pipeline import ControlPipeline
+    from flightstack.control.registry import make_controller
+    from flightstack.loop import VehicleLoop
+    from flightstack.mission.scenarios import load_scenario
+    from flightstack.mission.wpl import WaypointFileError, load_waypoints
+    from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+
+    if not args.autostart:
+        print("flightstack run: without a ground station the mission needs --autostart", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        if args.mission:
+            wps, planner, time_s, speed = load_waypoints(args.mission), args.planner or "spline", args.time, args.speed
+        else:
+            scenario, wps = load_scenario(args.scenario)
+            planner, time_s, speed = args.planner or scenario.planner, args.time, args.speed
+            if time_s is None and speed is None and planner == scenario.planner:
+                time_s, speed = scenario.time_s, scenario.speed_m_s
+        planned = plan(planner, wps.positions, params, time_s=time_s, speed_m_s=speed, yaws_rad=wps.yaws)
+        host, port = args.sitl.rsplit(":", 1)
+        controller = make_controller(args.controller, params, args.rate)
+        pipeline = ControlPipeline(controller, planned.trajectory, delay_compensation=args.delay_comp == "on",
+                                   tail_s=args.settle + 1.0)
+        loop = VehicleLoop(pipeline, sitl=(host, int(port)), sensor_timeout_s=args.sensor_timeout,
+                           end_s=planned.trajectory.duration + args.settle, log_path=args.log)
+    except (InfeasibleRequest, NoFeasiblePlan) as exc:
+        print(f"flightstack run: plan refused: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    except (ParamError, WaypointFileError, ValueError, OSError) as exc:
+        print(f"flightstack run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        summary = loop.run()
+    finally:
+        loop.close()
+    out = {"status": summary.status, "reason": summary.reason, "ticks": summary.ticks, "flown_s": summary.flown_s,
+           "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
+           "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s}
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"flightstack run: {summary.reason}: {summary.ticks} ticks, {summary.flown_s:.2f} s flown in "
+              f"{summary.wall_s:.2f} s; RMSE (measured position against the reference) {summary.rmse_m * 100:.2f} cm; "
+              f"compute {summary.compute_us_median:.0f} us median, {summary.compute_us_p99:.0f} us p99")
+    return summary.status
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flightstack", description="The vehicle side of the flight stack.")
     parser.add_argument("--version", action="version", version=f"flightstack {__version__}")
@@ -157,6 +210,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object with the figures and the verdict")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, speed, tilt, rotor speeds")
     p.set_defaults(func=_plan)
+
+    p = sub.add_parser("run", help="the vehicle process: fly a mission against `sitl serve` over MAVLink HIL")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--scenario", help="spiral or linear63")
+    what.add_argument("--mission", metavar="FILE", help="a QGC WPL 110 waypoint file (local frames)")
+    p.add_argument("--autostart", action="store_true", help="arm and fly at once (no ground station)")
+    p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
+    p.add_argument("--planner", choices=("spline", "linear", "minsnap"))
+    req = p.add_mutually_exclusive_group()
+    req.add_argument("--speed", type=float, metavar="V")
+    req.add_argument("--time", type=float, metavar="T")
+    p.add_argument("--sitl", default="127.0.0.1:4560", metavar="HOST:PORT", help="where sitl serve listens")
+    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="control rate [Hz] (default 250)")
+    p.add_argument("--delay-comp", choices=("on", "off"), default="on")
+    p.add_argument("--sensor-timeout", type=float, default=2.0, metavar="S", help="failsafe after this long")
+    p.add_argument("--settle", type=float, default=3.0, metavar="S", help="hover at the end this long (3 s)")
+    p.add_argument("--log", metavar="FILE.csv", help="onboard log (see flightstack/loop.py for the columns)")
+    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_run)
     return parser
 
 

@@ -5,6 +5,9 @@
     sitl run --controller NAME --scenario NAME [--planner P] [--speed V | --time T]
              [--mass-scale S] [--inertia-scale S] [--noise on|off] [--delay-comp on|off]
              [--rate HZ] [--seed N] [--config FILE] [--json] [--plot FILE.png]
+    sitl serve [--port 4560] [--scenario NAME | --mission FILE | --start X,Y,Z] [--rate HZ] [--seed N]
+               [--noise on|off] [--mass-scale S] [--inertia-scale S] [--timeout S] [--on-timeout stop|wait]
+               [--duration S] [--log FILE.csv] [--config FILE]
 
 Exit status: 0 done (``run``: control kept), 1 control lost or the plan refused, 2 bad input.
 """
@@ -129,6 +132,58 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if summary["completed"] else 1
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import signal
+
+    import numpy as np
+
+    from flightstack.estimation.noise import SensorNoise
+    from flightstack.mission.scenarios import load_scenario
+    from flightstack.mission.wpl import WaypointFileError, load_waypoints
+    from sitl.server import SitlServer
+    from sitl.world import World
+
+    try:
+        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        yaw = 0.0
+        if args.start:
+            start = np.array([float(v) for v in args.start.split(",")])
+            if start.shape != (3,) or not np.all(np.isfinite(start)):
+                raise ValueError(f"--start must be X,Y,Z in metres, got {args.start!r}")
+        else:
+            wps = load_waypoints(args.mission) if args.mission else load_scenario(args.scenario)[1]
+            start = wps.positions[0]
+            given = wps.yaws[np.isfinite(wps.yaws)]
+            yaw = float(given[0]) if len(given) else 0.0
+        if not (args.rate > 0 and args.timeout > 0 and args.mass_scale > 0 and args.inertia_scale > 0):
+            raise ValueError("--rate, --timeout, --mass-scale and --inertia-scale must be positive")
+        world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
+                      noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed)
+        server = SitlServer(world, port=args.port, rate_hz=args.rate, timeout_s=args.timeout,
+                            on_timeout=args.on_timeout, duration_s=args.duration, log_path=args.log)
+    except (ParamError, WaypointFileError, ValueError, OSError) as exc:
+        print(f"sitl serve: {exc}", file=sys.stderr)
+        return 2
+
+    def stop(signum, _frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        print(f"sitl serve: lockstep on 127.0.0.1:{server.port} at {args.rate:g} Hz, waiting for the vehicle",
+              file=sys.stderr, flush=True)
+        stats = server.serve()
+    except KeyboardInterrupt as exc:
+        print(f"sitl serve: stopped ({exc or 'SIGINT'}) after {server.stats.ticks} ticks", file=sys.stderr)
+        return 0
+    finally:
+        server.close()
+    print(f"sitl serve: {stats.reason}: {stats.ticks} ticks ({stats.ticks / args.rate:.2f} s simulated) in "
+          f"{stats.wall_s:.2f} s; late {stats.late}, duplicate {stats.duplicates}, bad {stats.bad_commands}, "
+          f"timeouts {stats.timeouts}", file=sys.stderr)
+    return 0 if stats.reason in ("the vehicle finished", "duration reached") else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="The plant: truth dynamics, sensors, simulators.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -165,6 +220,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error per axis, rotor speeds, tilt")
     p.set_defaults(func=_run)
+
+    p = sub.add_parser("serve", help="the plant process: truth plant and sensors behind MAVLink HIL on UDP (lockstep)")
+    p.add_argument("--port", type=int, default=4560, help="UDP port on 127.0.0.1 (default 4560)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scenario", default="spiral", help="start at this scenario's first waypoint (default spiral)")
+    where.add_argument("--mission", metavar="FILE", help="start at this waypoint file's first waypoint")
+    where.add_argument("--start", metavar="X,Y,Z", help="start position [m] ENU")
+    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="sensor rate [Hz] (default 250)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
+    p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
+    p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
+    p.add_argument("--timeout", type=float, default=2.0, metavar="S", help="wait for an answer this long (2 s)")
+    p.add_argument("--on-timeout", choices=("stop", "wait"), default="stop", help="after a timeout (default stop)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after this much simulated time")
+    p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
+    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
+    p.set_defaults(func=_serve)
     return parser
 
 

@@ -1,0 +1,120 @@
+"""``flightstack run``: the vehicle's executive, in lockstep with the sitl over MAVLink HIL.
+
+The clock is the sensors' ``time_usec`` (lockstep): every HIL_SENSOR + ODOMETRY pair is
+one tick. Per tick: the pair becomes ``SensorData`` (``link/hil.py``), the control
+pipeline (``control/pipeline.py``: estimate, delay compensation, reference, controller,
+mixer) makes the command for one period later, and a HIL_ACTUATOR_CONTROLS answering the
+sample's ``time_usec`` goes back. The vehicle announces itself with HEARTBEATs until the
+first sensors arrive, and ends with a HEARTBEAT in MAV_STATE_POWEROFF.
+
+Failsafe: no sensors for ``sensor_timeout_s`` -> the motors are commanded to stop
+(disarmed), a clear message, exit status 3.
+
+Onboard log (CSV with a header): per tick ``time_usec``, the reference position [m] ENU,
+the estimated position [m] ENU, the rotor commands [rad/s], the saturation flag and the
+tick's compute time [us].
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.control.pipeline import ControlPipeline
+from flightstack.estimation.direct import state_from_measurement
+from flightstack.link.hil import actuator_message, new_link, sensor_data
+from flightstack.link.udp import LoopbackEndpoint
+
+EXIT_SENSOR_LOSS = 3
+LOG_COLUMNS = "time_usec,ref_x,ref_y,ref_z,est_x,est_y,est_z,cmd1,cmd2,cmd3,cmd4,saturated,compute_us"
+
+
+@dataclass
+class RunSummary:
+    ticks: int
+    flown_s: float
+    rmse_m: float
+    """RMSE of the measured position against the reference (the vehicle never sees the truth)"""
+    compute_us_median: float
+    compute_us_p99: float
+    wall_s: float
+    status: int
+    reason: str
+
+
+class VehicleLoop:
+    def __init__(self, pipeline: ControlPipeline, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
+                 sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None):
+        self.pipeline = pipeline
+        self.sitl = sitl
+        self.sensor_timeout_s = sensor_timeout_s
+        self.end_usec = None if end_s is None else round(end_s * 1e6)
+        self.mav = new_link(1, 1)
+        self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
+        self.sock = self.endpoint.sock
+        self.omega_max = pipeline.controller.params.omega_max_rad_s
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+    def _heartbeat(self, state: int) -> None:
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
+        self.sock.sendto(hb.pack(self.mav), self.sitl)
+
+    def _next_sample(self, deadline: float, pending: dict):
+        """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None."""
+        while time.monotonic() < deadline:
+            self.sock.settimeout(max(min(deadline - time.monotonic(), 0.5), 1e-4))
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except TimeoutError:
+                if not pending.get("started"):
+                    self._heartbeat(mavlink.MAV_STATE_STANDBY)
+                continue
+            for msg in self.mav.parse_buffer(data) or []:
+                if msg.get_type() in ("HIL_SENSOR", "ODOMETRY"):
+                    pending.setdefault(msg.time_usec, {})[msg.get_type()] = msg
+                    pair = pending[msg.time_usec]
+                    if len(pair) == 2:
+                        del pending[msg.time_usec]
+                        return sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+        return None
+
+    def run(self) -> RunSummary:
+        p = self.pipeline
+        pending: dict = {}
+        errors, compute, ticks, t_usec = [], [], 0, 0
+        wall0 = time.monotonic()
+        self._heartbeat(mavlink.MAV_STATE_STANDBY)
+        status, reason = 0, "mission complete"
+        while self.end_usec is None or t_usec < self.end_usec:
+            m = self._next_sample(time.monotonic() + self.sensor_timeout_s, pending)
+            if m is None:
+                self.sock.sendto(actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
+                                                  lockstep=True).pack(self.mav), self.sitl)
+                status, reason = EXIT_SENSOR_LOSS, f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped"
+                print(f"flightstack run: {reason}", file=sys.stderr, flush=True)
+                break
+            if ticks == 0:
+                pending["started"] = True
+                p.reset(state_from_measurement(m))
+            c0 = time.perf_counter_ns()
+            cmd = p.tick(m)
+            out = actuator_message(cmd.rotor_speed, self.omega_max, m.time_usec, armed=True, lockstep=True)
+            self.sock.sendto(out.pack(self.mav), self.sitl)
+            compute.append((time.perf_counter_ns() - c0) / 1e3)
+            t_usec = m.time_usec
+            ref = p.references.at(t_usec * 1e-6).sample.pos
+            errors.append(np.linalg.norm(m.pos - ref))
+            self.endpoint.write_row(",".join([str(t_usec), *(repr(float(v)) for v in (*ref, *m.pos, *cmd.rotor_speed)),
+                                              str(int(cmd.saturated)), f"{compute[-1]:.1f}"]))
+            ticks += 1
+        self._heartbeat(mavlink.MAV_STATE_POWEROFF)
+        err = np.array(errors) if errors else np.array([np.nan])
+        comp = np.array(compute) if compute else np.array([np.nan])
+        return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
+                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason)

@@ -1,0 +1,154 @@
+"""``sitl serve``: the plant process behind MAVLink 2 on UDP, in lockstep with the vehicle.
+
+Protocol (DESIGN, "The sitl boundary"; messages in ``flightstack/link/hil.py``):
+
+1. The sitl binds ``127.0.0.1:port`` (4560) and waits (``connect_timeout_s``, 30 s) for the
+   vehicle's HEARTBEAT, which tells it where to send.
+2. Per tick k: it samples the sensors at t_k and sends HIL_SENSOR and ODOMETRY in one
+   datagram, then waits for the HIL_ACTUATOR_CONTROLS whose ``time_usec`` is t_k. That
+   answer takes effect at t_{k+1}: the plant runs [t_k, t_{k+1}] under the command held
+   so far, then holds the answer (``sitl/world.py``).
+3. An answer to an older sample (late) or a second answer to the same sample (duplicate)
+   is counted and ignored. Controls outside [0, 1] are reported and answered with motors
+   stopped. No answer within ``timeout_s`` is reported on stderr; the server then stops
+   (``on_timeout="stop"``) or keeps waiting (``"wait"``), reporting every timeout.
+4. A HEARTBEAT with ``system_status`` MAV_STATE_POWEROFF from the vehicle ends the run
+   cleanly; so does SIGINT/SIGTERM (handled by the caller) and the ``duration_s`` limit.
+
+Every tick appends a row to the truth log: ``time_usec``, the true position [m] ENU,
+velocity [m/s] ENU, quaternion (w, x, y, z) ENU<-FLU, body rate [rad/s] FLU, rotor
+speeds [rad/s] and the rotor commands held over the tick [rad/s]: 21 columns of a CSV
+file with a header line.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.link.hil import new_link, rotor_command, sensor_messages
+from flightstack.link.udp import LoopbackEndpoint
+
+LOG_COLUMNS = ("time_usec,x,y,z,vx,vy,vz,qw,qx,qy,qz,p,q,r,w1,w2,w3,w4,cmd1,cmd2,cmd3,cmd4")
+
+
+@dataclass
+class ServeStats:
+    ticks: int = 0
+    late: int = 0
+    duplicates: int = 0
+    bad_commands: int = 0
+    timeouts: int = 0
+    reason: str = ""
+    wall_s: float = 0.0
+    events: list[str] = field(default_factory=list)
+
+
+class SitlServer:
+    def __init__(self, world, *, port: int = 4560, rate_hz: float = 250.0, timeout_s: float = 2.0,
+                 on_timeout: str = "stop", duration_s: float | None = None, log_path: str | None = None,
+                 connect_timeout_s: float = 30.0):
+        if on_timeout not in ("stop", "wait"):
+            raise ValueError(f"on_timeout must be 'stop' or 'wait', got {on_timeout!r}")
+        self.world = world
+        self.period_usec = round(1e6 / rate_hz)
+        self.timeout_s = timeout_s
+        self.connect_timeout_s = connect_timeout_s
+        self.on_timeout = on_timeout
+        self.duration_usec = None if duration_s is None else round(duration_s * 1e6)
+        self.mav = new_link(1, 200)
+        self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
+        self.sock, self.port = self.endpoint.sock, self.endpoint.port
+        self.vehicle: tuple[str, int] | None = None
+        self.stats = ServeStats()
+        self._last_answered = -1
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+    def _say(self, message: str) -> None:
+        self.stats.events.append(message)
+        print(f"sitl serve: {message}", file=sys.stderr, flush=True)
+
+    def _receive(self, deadline: float) -> list:
+        self.sock.settimeout(max(deadline - time.monotonic(), 1e-4))
+        try:
+            data, addr = self.sock.recvfrom(65536)
+        except TimeoutError:
+            return []
+        if self.vehicle is None:
+            self.vehicle = addr
+        return self.mav.parse_buffer(data) or []
+
+    def _wait_for_vehicle(self) -> bool:
+        deadline = time.monotonic() + self.connect_timeout_s
+        while time.monotonic() < deadline:
+            for msg in self._receive(deadline):
+                if msg.get_type() == "HEARTBEAT":
+                    return True
+        return False
+
+    def _await_answer(self, t_usec: int) -> np.ndarray | None:
+        """The rotor commands answering the sample at ``t_usec``; None when the vehicle quits or is gone."""
+        while True:
+            deadline = time.monotonic() + self.timeout_s
+            while time.monotonic() < deadline:
+                for msg in self._receive(deadline):
+                    kind = msg.get_type()
+                    if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
+                        self.stats.reason = "the vehicle finished"
+                        return None
+                    if kind != "HIL_ACTUATOR_CONTROLS":
+                        continue
+                    if msg.time_usec < t_usec:  # a second answer to the last sample, or one that came too late
+                        if msg.time_usec == self._last_answered:
+                            self.stats.duplicates += 1
+                        else:
+                            self.stats.late += 1
+                        continue
+                    if msg.time_usec > t_usec:
+                        self._say(f"answer for t = {msg.time_usec} us ahead of the sample at {t_usec} us: ignored")
+                        continue
+                    try:
+                        rotors, _ = rotor_command(msg, self.world.truth.omega_max_rad_s)
+                    except ValueError as exc:
+                        self.stats.bad_commands += 1
+                        self._say(f"{exc}: motors stopped for this period")
+                        rotors = np.zeros(4)
+                    return rotors
+            self.stats.timeouts += 1
+            self._say(f"no actuator answer for the sample at t = {t_usec} us within {self.timeout_s:g} s")
+            if self.on_timeout == "stop":
+                self.stats.reason = "the vehicle stopped answering"
+                return None
+
+    def serve(self) -> ServeStats:
+        """Run lockstep until the vehicle finishes, stops answering, or the duration is reached."""
+        wall0 = time.monotonic()
+        if not self._wait_for_vehicle():
+            self.stats.reason = f"no vehicle heartbeat on port {self.port} within {self.connect_timeout_s:g} s"
+            self._say(self.stats.reason)
+            return self.stats
+        w = self.world
+        while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
+            sample = w.sample()
+            hil, odo = sensor_messages(sample, w.noise)
+            self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
+            answer = self._await_answer(sample.time_usec)
+            if answer is None:
+                break
+            self._last_answered = sample.time_usec
+            if self.endpoint.log:
+                p = w.plant
+                row = [p.time_usec, *p.pos, *p.vel, *p.quat, *p.body_rate, *p.rotor_speed, *w.held]
+                self.endpoint.write_row(",".join(repr(float(v)) if i else str(int(v)) for i, v in enumerate(row)))
+            w.advance(self.period_usec, answer)
+            self.stats.ticks += 1
+        else:
+            self.stats.reason = "duration reached"
+        self.stats.wall_s = time.monotonic() - wall0
+        return self.stats

@@ -1,0 +1,167 @@
+"""The two processes in lockstep over MAVLink HIL on loopback: flight, determinism, failures.
+
+Every process binds 127.0.0.1 only, runs under a timeout and is killed in ``finally``.
+"""
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.estimation.noise import SensorNoise
+from flightstack.link.hil import actuator_message, new_link
+from flightstack.mission.wpl import load_waypoints
+from flightstack.params import VehicleParams
+from flightstack.trajectory.planning import plan
+from sitl.batch import run_closed_loop
+from sitl.server import SitlServer
+from sitl.world import World
+
+HOP = "QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t2\t1\n1\t0\t4\t16\t0\t0\t0\tnan\t2\t1\t2.5\t1\n"
+TIMEOUT_S = 120
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.communicate(timeout=10)
+
+
+def wait_for_flight(log, rows=50, timeout_s=60.0):
+    """Until the sitl's truth log has ``rows`` ticks: the two processes are flying."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text().count("\n") > rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the processes did not start flying")
+
+
+@pytest.fixture
+def hop(tmp_path):
+    path = tmp_path / "hop.waypoints"
+    path.write_text(HOP)
+    return path
+
+
+def serve(port, mission, log, *extra):
+    return start("sitl.cli", "serve", "--port", str(port), "--mission", str(mission), "--log", str(log), *extra)
+
+
+def fly(port, mission, *extra):
+    return start("flightstack.cli", "run", "--mission", str(mission), "--planner", "linear", "--time", "3",
+                 "--autostart", "--sitl", f"127.0.0.1:{port}", "--settle", "1", *extra)
+
+
+def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loop(tmp_path, hop):
+    port, log = free_port(), tmp_path / "truth.csv"
+    sitl = serve(port, hop, log)
+    vehicle = fly(port, hop, "--json")
+    try:
+        v_out, v_err = vehicle.communicate(timeout=TIMEOUT_S)
+        _, s_err = sitl.communicate(timeout=TIMEOUT_S)
+    finally:
+        stop(vehicle, sitl)
+    assert vehicle.returncode == 0, v_err
+    assert sitl.returncode == 0 and "the vehicle finished" in s_err, s_err
+    assert '"reason": "mission complete"' in v_out
+    truth = np.loadtxt(log, delimiter=",", skiprows=1)
+
+    # the same flight in process, through the same message codec: the same trajectory
+    p = VehicleParams()
+    traj = plan("linear", load_waypoints(hop).positions, p, time_s=3.0).trajectory
+    batch = run_closed_loop("successive", traj, p, noise=SensorNoise(), seed=0, settle_s=1.0, through_link=True)
+    n = min(len(truth), len(batch.pos_m))
+    assert n > 900
+    assert np.array_equal(truth[:n, 0], np.round(batch.time_s[:n] * 1e6))
+    assert np.abs(truth[:n, 1:4] - batch.pos_m[:n]).max() < 1e-9
+
+
+@pytest.mark.parametrize("killed", ["sitl", "vehicle"])
+def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, killed):
+    """The vehicle's sensor-loss failsafe; the sitl reporting the silent vehicle and stopping (lockstep)."""
+    port, log = free_port(), tmp_path / "t.csv"
+    sitl = serve(port, hop, log, "--timeout", "1")
+    vehicle = fly(port, hop, "--sensor-timeout", "1")
+    victim, survivor = (sitl, vehicle) if killed == "sitl" else (vehicle, sitl)
+    try:
+        wait_for_flight(log)
+        victim.kill()
+        _, err = survivor.communicate(timeout=TIMEOUT_S)
+    finally:
+        stop(vehicle, sitl)
+    assert "Traceback" not in err
+    if killed == "sitl":
+        assert vehicle.returncode == 3 and "failsafe: no sensors" in err and "motors stopped" in err
+    else:
+        assert sitl.returncode == 1 and "no actuator answer" in err and "stopped answering" in err
+
+
+class FakeVehicle:
+    """Answers the server's samples with crafted HIL_ACTUATOR_CONTROLS: late, duplicated or not at all."""
+
+    def __init__(self, port, misbehave):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(5)
+        self.mav, self.port, self.misbehave = new_link(1, 1), port, misbehave
+
+    def send(self, msg):
+        self.sock.sendto(msg.pack(self.mav), ("127.0.0.1", self.port))
+
+    def run(self, ticks):
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, 0, 0, 0, mavlink.MAV_STATE_STANDBY, 3)
+        self.send(hb)
+        history = []
+        for k in range(ticks):
+            data, _ = self.sock.recvfrom(65536)
+            t = self.mav.parse_buffer(data)[0].time_usec
+            answer = actuator_message(np.full(4, 196.25), 296.2, t, armed=True, lockstep=True)
+            if self.misbehave == "late" and len(history) >= 2:  # an answer to an older sample than the last
+                self.send(actuator_message(np.full(4, 100.0), 296.2, history[-2], armed=True, lockstep=True))
+            if self.misbehave == "missing" and k == ticks - 1:
+                return
+            self.send(answer)
+            if self.misbehave == "duplicate":
+                self.send(answer)
+            history.append(t)
+        self.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, 0, 0, 0, mavlink.MAV_STATE_POWEROFF, 3))
+
+
+@pytest.mark.parametrize("misbehave", ["late", "duplicate", "missing"])
+def test_late_duplicate_and_missing_answers_are_handled_as_documented(misbehave):
+    world = World(VehicleParams(), (0.0, 0.0, 2.0), noise=SensorNoise.off())
+    server = SitlServer(world, port=0, timeout_s=0.5, connect_timeout_s=5)
+    fake = FakeVehicle(server.port, misbehave)
+    thread = threading.Thread(target=fake.run, args=(20,), daemon=True)
+    thread.start()
+    try:
+        stats = server.serve()
+    finally:
+        server.close()
+        thread.join(timeout=10)
+        fake.sock.close()
+    if misbehave == "late":  # stale answers are counted and ignored: the plant keeps hovering
+        assert stats.late == 18 and stats.duplicates == 0 and stats.ticks == 20
+        assert abs(world.plant.pos[2] - 2.0) < 1e-3
+    elif misbehave == "duplicate":
+        assert stats.duplicates == 20 and stats.ticks == 20 and stats.reason == "the vehicle finished"
+    else:  # no answer to the 20th sample: reported, then the server stops
+        assert stats.ticks == 19 and stats.timeouts == 1 and "stopped answering" in stats.reason
+        assert any("no actuator answer" in e for e in stats.events)
