@@ -20,6 +20,9 @@ Rows:
 * link codec: one tick's MAVLink traffic encoded and decoded in process (no sockets):
   sitl to vehicle HIL_SENSOR + ODOMETRY (to ``SensorData``), vehicle to sitl
   HIL_ACTUATOR_CONTROLS (to rotor commands);
+* lockstep: ``spiral`` (successive, 250 Hz) flown through ``sitl serve`` and
+  ``flightstack run`` as two processes on loopback: real-time factor, and the wall time
+  per tick above the in-process loop's (the link's overhead);
 * control step: one tick of each controller's pipeline (estimate, delay-compensation
   predictor, reference lookup, control law, mixer) inside the in-process closed loop on
   ``spiral`` at 4 m/s with sensor noise, median and 99th percentile over the run, and that
@@ -190,6 +193,23 @@ def link_rows() -> dict[str, float]:
     return {"link_down_us": _median_us(down, 2000), "link_up_us": _median_us(up, 2000)}
 
 
+def lockstep_rows() -> dict[str, float]:
+    from flightstack.mission.scenarios import load_scenario
+    from flightstack.params import VehicleParams
+    from flightstack.trajectory.planning import plan
+    from sitl.batch import run_closed_loop
+    from sitl.cli import lockstep_flight
+
+    summary, _ = lockstep_flight("spiral", "successive")
+    p = VehicleParams()
+    traj = plan("spline", load_scenario("spiral")[1].positions, p, speed_m_s=4.0).trajectory
+    inproc = run_closed_loop("successive", traj, p)
+    per_tick_two = summary["wall_s"] / summary["ticks"] * 1e6
+    per_tick_one = inproc.wall_s / len(inproc.time_s) * 1e6
+    return {"lockstep_rtf": summary["flown_s"] / summary["wall_s"], "lockstep_tick_us": per_tick_two,
+            "link_overhead_per_tick_us": per_tick_two - per_tick_one}
+
+
 def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
     """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
     f = k * omega**2
@@ -271,6 +291,9 @@ ROWS = [
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
     ("link codec, HIL_SENSOR + ODOMETRY out and decoded", "link_down_us", "us"),
     ("link codec, HIL_ACTUATOR_CONTROLS back and decoded", "link_up_us", "us"),
+    ("lockstep two processes, spiral 250 Hz: real-time factor", "lockstep_rtf", "x"),
+    ("lockstep two processes: wall time per tick", "lockstep_tick_us", "us"),
+    ("lockstep: wall time per tick above the in-process loop", "link_overhead_per_tick_us", "us"),
 ]
 
 
@@ -281,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
     results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3),
-               **control_rows(), **link_rows()}
+               **control_rows(), **link_rows(), **lockstep_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))

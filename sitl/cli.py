@@ -8,6 +8,7 @@
     sitl serve [--port 4560] [--scenario NAME | --mission FILE | --start X,Y,Z] [--rate HZ] [--seed N]
                [--noise on|off] [--mass-scale S] [--inertia-scale S] [--timeout S] [--on-timeout stop|wait]
                [--duration S] [--log FILE.csv] [--config FILE]
+    sitl demo [--scenario spiral] [--controller NAME] [--json]
 
 Exit status: 0 done (``run``: control kept), 1 control lost or the plan refused, 2 bad input.
 """
@@ -184,6 +185,57 @@ def _serve(args: argparse.Namespace) -> int:
     return 0 if stats.reason in ("the vehicle finished", "duration reached") else 1
 
 
+def lockstep_flight(scenario: str, controller: str, extra: list[str] | None = None,
+                    timeout_s: float = 600.0) -> tuple[dict, str]:
+    """Fly ``scenario`` with ``sitl serve`` and ``flightstack run`` as two processes on a free loopback port.
+
+    Returns (the vehicle's JSON summary, the sitl's last line). Both processes are bounded by
+    ``timeout_s`` and always stopped."""
+    import socket
+    import subprocess
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), "--scenario", scenario],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    vehicle = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "run", "--scenario", scenario,
+                                "--controller", controller, "--autostart", "--sitl", f"127.0.0.1:{port}", "--json",
+                                *(extra or [])], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = vehicle.communicate(timeout=timeout_s)
+        _, sitl_err = sitl.communicate(timeout=30)
+    finally:
+        for proc in (vehicle, sitl):
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    if vehicle.returncode not in (0, 3) or not out.strip():
+        raise RuntimeError(f"the vehicle failed: {err.strip()}")
+    lines = [ln for ln in sitl_err.strip().splitlines() if ln]
+    return json.loads(out), lines[-1] if lines else ""
+
+
+def _demo(args: argparse.Namespace) -> int:
+    print(f"sitl demo: {args.scenario} with {args.controller}: sitl serve and flightstack run in lockstep "
+          "over MAVLink HIL on loopback ...", file=sys.stderr, flush=True)
+    try:
+        summary, sitl_line = lockstep_flight(args.scenario, args.controller)
+    except (RuntimeError, OSError, ValueError) as exc:
+        print(f"sitl demo: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"  {summary['reason']}: {summary['flown_s']:.2f} s flown in {summary['wall_s']:.2f} s "
+              f"({summary['flown_s'] / summary['wall_s']:.1f}x real time), {summary['ticks']} ticks")
+        print(f"  RMSE of the measured position against the reference: {summary['rmse_m'] * 100:.2f} cm")
+        print(f"  vehicle compute per tick: {summary['compute_us_median']:.0f} us median, "
+              f"{summary['compute_us_p99']:.0f} us p99")
+        print(f"  {sitl_line}")
+    return summary["status"]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="The plant: truth dynamics, sensors, simulators.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -238,6 +290,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
     p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
     p.set_defaults(func=_serve)
+
+    p = sub.add_parser("demo", help="fly a scenario through both processes in lockstep and print the summary")
+    p.add_argument("--scenario", default="spiral", help="spiral or linear63 (default spiral)")
+    p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_demo)
     return parser
 
 

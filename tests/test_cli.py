@@ -129,3 +129,10 @@ def test_sitl_run_prints_the_metrics_as_json(tmp_path):
 def test_sitl_run_refuses_bad_requests_clearly(args, message):
     proc = run("sitl.cli", "run", *args)
     assert proc.returncode in (1, 2) and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_sitl_demo_flies_through_both_processes():
+    proc = run("sitl.cli", "demo", "--scenario", "linear63", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["reason"] == "mission complete" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
