@@ -5,7 +5,7 @@
     sitl run --controller NAME --scenario NAME [--planner P] [--speed V | --time T]
              [--mass-scale S] [--inertia-scale S] [--noise on|off] [--delay-comp on|off]
              [--rate HZ] [--seed N] [--config FILE] [--json] [--plot FILE.png]
-    sitl serve [--port 4560] [--scenario NAME | --mission FILE | --start X,Y,Z] [--rate HZ] [--seed N]
+    sitl serve [--port 4560] [--scenario NAME | --mission FILE | --start X,Y,Z] [--realtime] [--rate HZ] [--seed N]
                [--noise on|off] [--mass-scale S] [--inertia-scale S] [--timeout S] [--on-timeout stop|wait]
                [--duration S] [--log FILE.csv] [--config FILE]
     sitl demo [--scenario spiral] [--controller NAME] [--json]
@@ -161,7 +161,8 @@ def _serve(args: argparse.Namespace) -> int:
         world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
                       noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed)
         server = SitlServer(world, port=args.port, rate_hz=args.rate, timeout_s=args.timeout,
-                            on_timeout=args.on_timeout, duration_s=args.duration, log_path=args.log)
+                            on_timeout=args.on_timeout, duration_s=args.duration, log_path=args.log,
+                            realtime=args.realtime)
     except (ParamError, WaypointFileError, ValueError, OSError) as exc:
         print(f"sitl serve: {exc}", file=sys.stderr)
         return 2
@@ -171,7 +172,8 @@ def _serve(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     try:
-        print(f"sitl serve: lockstep on 127.0.0.1:{server.port} at {args.rate:g} Hz, waiting for the vehicle",
+        mode = "real time" if args.realtime else "lockstep"
+        print(f"sitl serve: {mode} on 127.0.0.1:{server.port} at {args.rate:g} Hz, waiting for the vehicle",
               file=sys.stderr, flush=True)
         stats = server.serve()
     except KeyboardInterrupt as exc:
@@ -182,6 +184,11 @@ def _serve(args: argparse.Namespace) -> int:
     print(f"sitl serve: {stats.reason}: {stats.ticks} ticks ({stats.ticks / args.rate:.2f} s simulated) in "
           f"{stats.wall_s:.2f} s; late {stats.late}, duplicate {stats.duplicates}, bad {stats.bad_commands}, "
           f"timeouts {stats.timeouts}", file=sys.stderr)
+    if stats.timing:
+        t = stats.timing
+        print(f"sitl serve: real time: period error p50 {t['period_error_us_p50']:.0f} us, p99 "
+              f"{t['period_error_us_p99']:.0f} us, max {t['period_error_us_max']:.0f} us; overruns {t['overruns']}; "
+              f"missed answers {stats.missed}; compute p50 {t['compute_us_p50']:.0f} us", file=sys.stderr)
     return 0 if stats.reason in ("the vehicle finished", "duration reached") else 1
 
 
@@ -287,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=2.0, metavar="S", help="wait for an answer this long (2 s)")
     p.add_argument("--on-timeout", choices=("stop", "wait"), default="stop", help="after a timeout (default stop)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after this much simulated time")
+    p.add_argument("--realtime", action="store_true", help="tick on the wall clock instead of in lockstep")
     p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
     p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
     p.set_defaults(func=_serve)

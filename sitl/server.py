@@ -15,6 +15,14 @@ Protocol (DESIGN, "The sitl boundary"; messages in ``flightstack/link/hil.py``):
 4. A HEARTBEAT with ``system_status`` MAV_STATE_POWEROFF from the vehicle ends the run
    cleanly; so does SIGINT/SIGTERM (handled by the caller) and the ``duration_s`` limit.
 
+**Real time** (``realtime=True``): the same messages on the wall clock. Tick k starts at
+its absolute deadline (``flightstack/scheduler.py``); the answer to sample k must have
+arrived by tick k + 1's deadline to take effect then, otherwise the previous command is
+held and the tick counts as missed (the answer, if it comes, is late and ignored). When
+the vehicle is silent for ``timeout_s`` the sitl reports it once and holds the last
+command (real time does not stop for it); the run ends at ``duration_s``, on POWEROFF or
+on a signal. The period error and the compute time per tick are reported at the end.
+
 Every tick appends a row to the truth log: ``time_usec``, the true position [m] ENU,
 velocity [m/s] ENU, quaternion (w, x, y, z) ENU<-FLU, body rate [rad/s] FLU, rotor
 speeds [rad/s] and the rotor commands held over the tick [rad/s]: 21 columns of a CSV
@@ -32,6 +40,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.hil import new_link, rotor_command, sensor_messages
 from flightstack.link.udp import LoopbackEndpoint
+from flightstack.scheduler import DeadlineScheduler
 
 LOG_COLUMNS = ("time_usec,x,y,z,vx,vy,vz,qw,qx,qy,qz,p,q,r,w1,w2,w3,w4,cmd1,cmd2,cmd3,cmd4")
 
@@ -43,7 +52,9 @@ class ServeStats:
     duplicates: int = 0
     bad_commands: int = 0
     timeouts: int = 0
+    missed: int = 0
     reason: str = ""
+    timing: dict = field(default_factory=dict)
     wall_s: float = 0.0
     events: list[str] = field(default_factory=list)
 
@@ -51,13 +62,15 @@ class ServeStats:
 class SitlServer:
     def __init__(self, world, *, port: int = 4560, rate_hz: float = 250.0, timeout_s: float = 2.0,
                  on_timeout: str = "stop", duration_s: float | None = None, log_path: str | None = None,
-                 connect_timeout_s: float = 30.0):
+                 connect_timeout_s: float = 30.0, realtime: bool = False):
         if on_timeout not in ("stop", "wait"):
             raise ValueError(f"on_timeout must be 'stop' or 'wait', got {on_timeout!r}")
         self.world = world
         self.period_usec = round(1e6 / rate_hz)
         self.timeout_s = timeout_s
         self.connect_timeout_s = connect_timeout_s
+        self.realtime = realtime
+        self.rate_hz = rate_hz
         self.on_timeout = on_timeout
         self.duration_usec = None if duration_s is None else round(duration_s * 1e6)
         self.mav = new_link(1, 200)
@@ -126,14 +139,86 @@ class SitlServer:
                 self.stats.reason = "the vehicle stopped answering"
                 return None
 
+    def _drain(self, t_usec: int):
+        """Real time: read what has arrived without waiting; the answer to ``t_usec`` if among it.
+
+        Returns (rotor commands or None, the vehicle said POWEROFF)."""
+        answer = None
+        self.sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    data, _ = self.sock.recvfrom(65536)
+                except BlockingIOError:
+                    break
+                for msg in self.mav.parse_buffer(data) or []:
+                    kind = msg.get_type()
+                    self._last_heard = time.monotonic()
+                    if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
+                        return answer, True
+                    if kind != "HIL_ACTUATOR_CONTROLS":
+                        continue
+                    if msg.time_usec != t_usec:
+                        self.stats.late += 1
+                        continue
+                    try:
+                        answer = rotor_command(msg, self.world.truth.omega_max_rad_s)[0]
+                    except ValueError as exc:
+                        self.stats.bad_commands += 1
+                        self._say(f"{exc}: motors stopped for this period")
+                        answer = np.zeros(4)
+        finally:
+            self.sock.setblocking(True)
+        return answer, False
+
+    def _serve_realtime(self) -> None:
+        w, sched = self.world, DeadlineScheduler(self.rate_hz)
+        self._last_heard, silent, previous = time.monotonic(), False, None
+        while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
+            sched.wait()
+            c0 = time.perf_counter()
+            answer, finished = (None, False) if previous is None else self._drain(previous)
+            if finished:
+                self.stats.reason = "the vehicle finished"
+                break
+            if previous is not None and answer is None:
+                self.stats.missed += 1
+            if time.monotonic() - self._last_heard > self.timeout_s and not silent:
+                self.stats.timeouts += 1
+                self._say(f"no answer from the vehicle for {self.timeout_s:g} s: holding the last command")
+            silent = time.monotonic() - self._last_heard > self.timeout_s
+            if answer is not None:
+                w.held = answer  # the answer to the previous sample takes effect now
+            sample = w.sample()
+            hil, odo = sensor_messages(sample, w.noise)
+            self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
+            self._log_row()
+            w.advance(self.period_usec, w.held)
+            previous = sample.time_usec
+            self.stats.ticks += 1
+            sched.record_compute(time.perf_counter() - c0)
+        else:
+            self.stats.reason = "duration reached"
+        self.stats.timing = sched.stats.summary()
+
+    def _log_row(self) -> None:
+        if self.endpoint.log:
+            p, w = self.world.plant, self.world
+            row = [p.time_usec, *p.pos, *p.vel, *p.quat, *p.body_rate, *p.rotor_speed, *w.held]
+            self.endpoint.write_row(",".join(repr(float(v)) if i else str(int(v)) for i, v in enumerate(row)))
+
     def serve(self) -> ServeStats:
-        """Run lockstep until the vehicle finishes, stops answering, or the duration is reached."""
+        """Run until the vehicle finishes, stops answering (lockstep), or the duration is reached."""
         wall0 = time.monotonic()
         if not self._wait_for_vehicle():
             self.stats.reason = f"no vehicle heartbeat on port {self.port} within {self.connect_timeout_s:g} s"
             self._say(self.stats.reason)
             return self.stats
         w = self.world
+        if self.realtime:
+            self._serve_realtime()
+            self.stats.wall_s = time.monotonic() - wall0
+            return self.stats
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
             sample = w.sample()
             hil, odo = sensor_messages(sample, w.noise)
@@ -142,10 +227,7 @@ class SitlServer:
             if answer is None:
                 break
             self._last_answered = sample.time_usec
-            if self.endpoint.log:
-                p = w.plant
-                row = [p.time_usec, *p.pos, *p.vel, *p.quat, *p.body_rate, *p.rotor_speed, *w.held]
-                self.endpoint.write_row(",".join(repr(float(v)) if i else str(int(v)) for i, v in enumerate(row)))
+            self._log_row()
             w.advance(self.period_usec, answer)
             self.stats.ticks += 1
         else:

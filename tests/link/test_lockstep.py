@@ -3,6 +3,7 @@
 Every process binds 127.0.0.1 only, runs under a timeout and is killed in ``finally``.
 """
 
+import json
 import socket
 import subprocess
 import sys
@@ -53,6 +54,16 @@ def wait_for_flight(log, rows=50, timeout_s=60.0):
     raise AssertionError("the processes did not start flying")
 
 
+def finish(vehicle, sitl):
+    """Both processes to their end: (vehicle stdout, vehicle stderr, sitl stderr); always stopped."""
+    try:
+        out, err = vehicle.communicate(timeout=TIMEOUT_S)
+        _, s_err = sitl.communicate(timeout=TIMEOUT_S)
+    finally:
+        stop(vehicle, sitl)
+    return out, err, s_err
+
+
 @pytest.fixture
 def hop(tmp_path):
     path = tmp_path / "hop.waypoints"
@@ -73,11 +84,7 @@ def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loo
     port, log = free_port(), tmp_path / "truth.csv"
     sitl = serve(port, hop, log)
     vehicle = fly(port, hop, "--json")
-    try:
-        v_out, v_err = vehicle.communicate(timeout=TIMEOUT_S)
-        _, s_err = sitl.communicate(timeout=TIMEOUT_S)
-    finally:
-        stop(vehicle, sitl)
+    v_out, v_err, s_err = finish(vehicle, sitl)
     assert vehicle.returncode == 0, v_err
     assert sitl.returncode == 0 and "the vehicle finished" in s_err, s_err
     assert '"reason": "mission complete"' in v_out
@@ -165,3 +172,15 @@ def test_late_duplicate_and_missing_answers_are_handled_as_documented(misbehave)
     else:  # no answer to the 20th sample: reported, then the server stops
         assert stats.ticks == 19 and stats.timeouts == 1 and "stopped answering" in stats.reason
         assert any("no actuator answer" in e for e in stats.events)
+
+
+def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_reported(tmp_path, hop):
+    port = free_port()
+    sitl = serve(port, hop, tmp_path / "t.csv", "--realtime", "--duration", "30")
+    vehicle = fly(port, hop, "--json")
+    out, err, s_err = finish(vehicle, sitl)
+    assert vehicle.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["flown_s"] == pytest.approx(4.0, abs=0.01) and summary["wall_s"] >= 3.9  # not faster than life
+    assert sitl.returncode == 0 and "the vehicle finished" in s_err
+    assert "period error p50" in s_err and "overruns" in s_err

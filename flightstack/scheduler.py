@@ -1,0 +1,72 @@
+"""Fixed-rate ticks on absolute deadlines, with timing statistics (the real-time mode's clock).
+
+Tick k is due at t_0 + k T on the monotonic clock. ``wait()`` sleeps until ``spin_s``
+before the deadline, then spins (the OS wakes a sleeper late by tens to hundreds of
+microseconds; the last stretch is spent polling the clock). Deadlines are absolute, so
+an error does not accumulate: a late tick does not push the next ones back. A tick that
+starts more than a whole period late is an overrun; the schedule then skips the missed
+deadlines rather than running them back to back.
+
+``TimingStats`` keeps the period error (actual start minus deadline) and the compute time
+of each tick, and summarizes them as p50 / p99 / max and the overrun count.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class TimingStats:
+    period_error_us: list[float] = field(default_factory=list)
+    compute_us: list[float] = field(default_factory=list)
+    overruns: int = 0
+
+    def summary(self) -> dict:
+        err = np.array(self.period_error_us) if self.period_error_us else np.array([np.nan])
+        comp = np.array(self.compute_us) if self.compute_us else np.array([np.nan])
+        return {
+            "ticks": len(self.period_error_us),
+            "period_error_us_p50": float(np.percentile(err, 50)),
+            "period_error_us_p99": float(np.percentile(err, 99)),
+            "period_error_us_max": float(np.max(err)),
+            "overruns": self.overruns,
+            "compute_us_p50": float(np.percentile(comp, 50)),
+            "compute_us_p99": float(np.percentile(comp, 99)),
+        }
+
+
+class DeadlineScheduler:
+    def __init__(self, rate_hz: float, spin_s: float = 300e-6, clock=time.monotonic, sleep=time.sleep):
+        if not rate_hz > 0:
+            raise ValueError(f"rate must be positive, got {rate_hz!r}")
+        self.period_s = 1.0 / rate_hz
+        self.spin_s = spin_s
+        self._clock, self._sleep = clock, sleep
+        self._start: float | None = None
+        self.k = 0
+        self.stats = TimingStats()
+
+    def wait(self) -> float:
+        """Block until the next tick's deadline; return how late it started [s] (>= 0)."""
+        now = self._clock()
+        if self._start is None:
+            self._start = now
+        deadline = self._start + self.k * self.period_s
+        if deadline - now > self.spin_s:
+            self._sleep(deadline - now - self.spin_s)
+        while self._clock() < deadline:
+            pass
+        late = self._clock() - deadline
+        if late > self.period_s:  # missed whole periods: count it, skip ahead instead of bunching up
+            self.stats.overruns += 1
+            self.k += int(late // self.period_s)
+        self.stats.period_error_us.append(late * 1e6)
+        self.k += 1
+        return late
+
+    def record_compute(self, seconds: float) -> None:
+        self.stats.compute_us.append(seconds * 1e6)
