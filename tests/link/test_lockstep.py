@@ -100,11 +100,13 @@ def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loo
     assert np.abs(truth[:n, 1:4] - batch.pos_m[:n]).max() < 1e-9
 
 
-@pytest.mark.parametrize("killed", ["sitl", "vehicle"])
-def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, killed):
-    """The vehicle's sensor-loss failsafe; the sitl reporting the silent vehicle and stopping (lockstep)."""
+@pytest.mark.parametrize("killed, mode", [("sitl", "lockstep"), ("vehicle", "lockstep"), ("vehicle", "realtime")])
+def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, killed, mode):
+    """The vehicle's sensor-loss failsafe; the sitl reporting the silent vehicle and stopping (lockstep) or
+    holding the last command to the end of its duration (real time)."""
     port, log = free_port(), tmp_path / "t.csv"
-    sitl = serve(port, hop, log, "--timeout", "1")
+    extra = ["--realtime", "--duration", "6", "--timeout", "0.5"] if mode == "realtime" else ["--timeout", "1"]
+    sitl = serve(port, hop, log, *extra)
     vehicle = fly(port, hop, "--sensor-timeout", "1")
     victim, survivor = (sitl, vehicle) if killed == "sitl" else (vehicle, sitl)
     try:
@@ -116,8 +118,11 @@ def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, k
     assert "Traceback" not in err
     if killed == "sitl":
         assert vehicle.returncode == 3 and "failsafe: no sensors" in err and "motors stopped" in err
-    else:
+    elif mode == "lockstep":
         assert sitl.returncode == 1 and "no actuator answer" in err and "stopped answering" in err
+    else:
+        assert sitl.returncode == 0 and "holding the last command" in err and "duration reached" in err
+        assert np.loadtxt(log, delimiter=",", skiprows=1)[-1, 0] >= 5.99e6  # it kept simulating to the end
 
 
 class FakeVehicle:
