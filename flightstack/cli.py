@@ -6,7 +6,7 @@
                      [--json] [--plot FILE.png]
 
     flightstack run (--scenario NAME | --mission FILE) --autostart [--controller NAME] [--planner P]
-                    [--speed V | --time T] [--sitl HOST:PORT] [--rate HZ] [--delay-comp on|off]
+                    [--speed V | --time T] [--sitl HOST:PORT] [--rate HZ] [--delay-comp on|off] [--realtime]
                     [--sensor-timeout S] [--settle S] [--log FILE.csv] [--json]
 
 Exit status: 0 done (``plan``: feasible), 1 infeasible or refused, 2 bad input, 3 failsafe.
@@ -157,7 +157,8 @@ def _run(args: argparse.Namespace) -> int:
         pipeline = ControlPipeline(controller, planned.trajectory, delay_compensation=args.delay_comp == "on",
                                    tail_s=args.settle + 1.0)
         loop = VehicleLoop(pipeline, sitl=(host, int(port)), sensor_timeout_s=args.sensor_timeout,
-                           end_s=planned.trajectory.duration + args.settle, log_path=args.log)
+                           end_s=planned.trajectory.duration + args.settle, log_path=args.log,
+                           realtime=args.realtime)
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         print(f"flightstack run: plan refused: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
@@ -170,13 +171,19 @@ def _run(args: argparse.Namespace) -> int:
         loop.close()
     out = {"status": summary.status, "reason": summary.reason, "ticks": summary.ticks, "flown_s": summary.flown_s,
            "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
-           "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s}
+           "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s, "timing": summary.timing,
+           "dropped_samples": summary.dropped}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
         print(f"flightstack run: {summary.reason}: {summary.ticks} ticks, {summary.flown_s:.2f} s flown in "
               f"{summary.wall_s:.2f} s; RMSE (measured position against the reference) {summary.rmse_m * 100:.2f} cm; "
               f"compute {summary.compute_us_median:.0f} us median, {summary.compute_us_p99:.0f} us p99")
+        if summary.timing:
+            t = summary.timing
+            print(f"flightstack run: real time: period error p50 {t['period_error_us_p50']:.0f} us, p99 "
+                  f"{t['period_error_us_p99']:.0f} us, max {t['period_error_us_max']:.0f} us; overruns "
+                  f"{t['overruns']}; dropped samples {summary.dropped}")
     return summary.status
 
 
@@ -224,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sitl", default="127.0.0.1:4560", metavar="HOST:PORT", help="where sitl serve listens")
     p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="control rate [Hz] (default 250)")
     p.add_argument("--delay-comp", choices=("on", "off"), default="on")
+    p.add_argument("--realtime", action="store_true", help="tick on the monotonic clock (with sitl serve --realtime)")
     p.add_argument("--sensor-timeout", type=float, default=2.0, metavar="S", help="failsafe after this long")
     p.add_argument("--settle", type=float, default=3.0, metavar="S", help="hover at the end this long (3 s)")
     p.add_argument("--log", metavar="FILE.csv", help="onboard log (see flightstack/loop.py for the columns)")

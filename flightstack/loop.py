@@ -7,6 +7,12 @@ mixer) makes the command for one period later, and a HIL_ACTUATOR_CONTROLS answe
 sample's ``time_usec`` goes back. The vehicle announces itself with HEARTBEATs until the
 first sensors arrive, and ends with a HEARTBEAT in MAV_STATE_POWEROFF.
 
+**Real time** (``realtime=True``): the vehicle ticks on its own monotonic clock at the
+loop rate on absolute deadlines (``flightstack/scheduler.py``). At each tick it takes the
+newest complete sample that has arrived (older ones are dropped and counted) and answers
+it; a tick with no new sample does nothing. The period error, overruns and compute time
+are in the summary.
+
 Failsafe: no sensors for ``sensor_timeout_s`` -> the motors are commanded to stop
 (disarmed), a clear message, exit status 3.
 
@@ -28,6 +34,7 @@ from flightstack.control.pipeline import ControlPipeline
 from flightstack.estimation.direct import state_from_measurement
 from flightstack.link.hil import actuator_message, new_link, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
+from flightstack.scheduler import DeadlineScheduler
 
 EXIT_SENSOR_LOSS = 3
 LOG_COLUMNS = "time_usec,ref_x,ref_y,ref_z,est_x,est_y,est_z,cmd1,cmd2,cmd3,cmd4,saturated,compute_us"
@@ -44,11 +51,16 @@ class RunSummary:
     wall_s: float
     status: int
     reason: str
+    timing: dict
+    """real time: the scheduler's period error, overruns and compute time; {} in lockstep"""
+    dropped: int = 0
+    """real time: samples superseded by a newer one before a tick took them"""
 
 
 class VehicleLoop:
     def __init__(self, pipeline: ControlPipeline, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
-                 sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None):
+                 sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None,
+                 realtime: bool = False):
         self.pipeline = pipeline
         self.sitl = sitl
         self.sensor_timeout_s = sensor_timeout_s
@@ -57,6 +69,8 @@ class VehicleLoop:
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock = self.endpoint.sock
         self.omega_max = pipeline.controller.params.omega_max_rad_s
+        self.realtime = realtime
+        self.dropped = 0
 
     def close(self) -> None:
         self.endpoint.close()
@@ -84,6 +98,39 @@ class VehicleLoop:
                         return sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
         return None
 
+    def _newest_sample(self, pending: dict):
+        """Real time: everything that has arrived, without waiting; the newest complete sample or None."""
+        newest = None
+        for msg in self.endpoint.waiting(self.mav):
+            if msg.get_type() not in ("HIL_SENSOR", "ODOMETRY"):
+                continue
+            pair = pending.setdefault(msg.time_usec, {})
+            pair[msg.get_type()] = msg
+            if len(pair) == 2:
+                del pending[msg.time_usec]
+                if newest is not None:
+                    self.dropped += 1
+                newest = sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+        return newest
+
+    def _samples(self, pending: dict, sched):
+        """The samples to answer, one per tick: blocking in lockstep, on the scheduler in real time.
+        Yields None once the sensors have been silent for sensor_timeout_s."""
+        last = time.monotonic()
+        while True:
+            if not self.realtime:
+                yield self._next_sample(time.monotonic() + self.sensor_timeout_s, pending)
+                continue
+            sched.wait()
+            m = self._newest_sample(pending)
+            if m is not None:
+                last = time.monotonic()
+                yield m
+            elif time.monotonic() - last > self.sensor_timeout_s:
+                yield None
+            elif not pending.get("started") and sched.k % 50 == 0:
+                self._heartbeat(mavlink.MAV_STATE_STANDBY)
+
     def run(self) -> RunSummary:
         p = self.pipeline
         pending: dict = {}
@@ -91,8 +138,10 @@ class VehicleLoop:
         wall0 = time.monotonic()
         self._heartbeat(mavlink.MAV_STATE_STANDBY)
         status, reason = 0, "mission complete"
+        sched = DeadlineScheduler(self.pipeline.controller.rate_hz) if self.realtime else None
+        samples = self._samples(pending, sched)
         while self.end_usec is None or t_usec < self.end_usec:
-            m = self._next_sample(time.monotonic() + self.sensor_timeout_s, pending)
+            m = next(samples)
             if m is None:
                 self.sock.sendto(actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
                                                   lockstep=True).pack(self.mav), self.sitl)
@@ -107,6 +156,8 @@ class VehicleLoop:
             out = actuator_message(cmd.rotor_speed, self.omega_max, m.time_usec, armed=True, lockstep=True)
             self.sock.sendto(out.pack(self.mav), self.sitl)
             compute.append((time.perf_counter_ns() - c0) / 1e3)
+            if sched is not None:
+                sched.record_compute(compute[-1] * 1e-6)
             t_usec = m.time_usec
             ref = p.references.at(t_usec * 1e-6).sample.pos
             errors.append(np.linalg.norm(m.pos - ref))
@@ -117,4 +168,5 @@ class VehicleLoop:
         err = np.array(errors) if errors else np.array([np.nan])
         comp = np.array(compute) if compute else np.array([np.nan])
         return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
-                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason)
+                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason,
+                          sched.stats.summary() if sched is not None else {}, self.dropped)

@@ -144,31 +144,22 @@ class SitlServer:
 
         Returns (rotor commands or None, the vehicle said POWEROFF)."""
         answer = None
-        self.sock.setblocking(False)
-        try:
-            while True:
-                try:
-                    data, _ = self.sock.recvfrom(65536)
-                except BlockingIOError:
-                    break
-                for msg in self.mav.parse_buffer(data) or []:
-                    kind = msg.get_type()
-                    self._last_heard = time.monotonic()
-                    if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
-                        return answer, True
-                    if kind != "HIL_ACTUATOR_CONTROLS":
-                        continue
-                    if msg.time_usec != t_usec:
-                        self.stats.late += 1
-                        continue
-                    try:
-                        answer = rotor_command(msg, self.world.truth.omega_max_rad_s)[0]
-                    except ValueError as exc:
-                        self.stats.bad_commands += 1
-                        self._say(f"{exc}: motors stopped for this period")
-                        answer = np.zeros(4)
-        finally:
-            self.sock.setblocking(True)
+        for msg in self.endpoint.waiting(self.mav):
+            kind = msg.get_type()
+            self._last_heard = time.monotonic()
+            if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
+                return answer, True
+            if kind != "HIL_ACTUATOR_CONTROLS":
+                continue
+            if msg.time_usec != t_usec:
+                self.stats.late += 1
+                continue
+            try:
+                answer = rotor_command(msg, self.world.truth.omega_max_rad_s)[0]
+            except ValueError as exc:
+                self.stats.bad_commands += 1
+                self._say(f"{exc}: motors stopped for this period")
+                answer = np.zeros(4)
         return answer, False
 
     def _serve_realtime(self) -> None:

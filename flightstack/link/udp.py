@@ -17,6 +17,20 @@ class LoopbackEndpoint:
         if self.log:
             self.log.write(columns + "\n")
 
+    def waiting(self, mav) -> list:
+        """Every MAVLink message that has arrived, read without waiting, in order."""
+        out = []
+        self.sock.setblocking(False)
+        try:
+            while True:
+                try:
+                    data, _ = self.sock.recvfrom(65536)
+                except BlockingIOError:
+                    return out
+                out.extend(mav.parse_buffer(data) or [])
+        finally:
+            self.sock.setblocking(True)
+
     def write_row(self, row: str) -> None:
         if self.log:
             self.log.write(row + "\n")

@@ -179,13 +179,17 @@ def test_late_duplicate_and_missing_answers_are_handled_as_documented(misbehave)
         assert any("no actuator answer" in e for e in stats.events)
 
 
-def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_reported(tmp_path, hop):
+@pytest.mark.parametrize("vehicle_clock", ["sensors", "own"])
+def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_reported(tmp_path, hop, vehicle_clock):
+    """The sitl on the wall clock; the vehicle answering each sample as it comes, or ticking on its own clock."""
     port = free_port()
     sitl = serve(port, hop, tmp_path / "t.csv", "--realtime", "--duration", "30")
-    vehicle = fly(port, hop, "--json")
+    vehicle = fly(port, hop, "--json", *(["--realtime"] if vehicle_clock == "own" else []))
     out, err, s_err = finish(vehicle, sitl)
     assert vehicle.returncode == 0, err
     summary = json.loads(out)
     assert summary["flown_s"] == pytest.approx(4.0, abs=0.01) and summary["wall_s"] >= 3.9  # not faster than life
     assert sitl.returncode == 0 and "the vehicle finished" in s_err
     assert "period error p50" in s_err and "overruns" in s_err
+    if vehicle_clock == "own":
+        assert summary["timing"]["ticks"] > 500 and summary["ticks"] > 500
