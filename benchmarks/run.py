@@ -28,7 +28,8 @@ Rows:
   ``spiral`` at 4 m/s with sensor noise, median and 99th percentile over the run, and that
   run's real-time factor (plant, sensors and logging included); the references are
   computed once per run in one vectorized pass (trajectory sample and flatness map), whose
-  cost is shown per tick as its own row.
+  cost is shown per tick as its own row; and each stage of a tick alone (estimate,
+  delay-compensation predictor, control law, per controller, and the mixer);
 """
 
 from __future__ import annotations
@@ -146,42 +147,59 @@ def planning_rows(repeat: int) -> dict[str, float]:
 
 
 def control_rows() -> dict[str, float]:
-    from flightstack.control.pipeline import ReferenceTable
-    from flightstack.control.registry import CONTROLLERS
-    from flightstack.mission.scenarios import load_scenario
+    from flightstack.control.pipeline import ControlPipeline, ReferenceTable
+    from flightstack.control.registry import CONTROLLERS, make_controller
+    from flightstack.mission.scenarios import thesis_flights
     from flightstack.model.flatness import FlatnessMap
     from flightstack.params import VehicleParams
-    from flightstack.trajectory.planning import plan
     from sitl.batch import run_closed_loop
+    from sitl.world import World
 
     p = VehicleParams()
-    traj = plan("spline", load_scenario("spiral")[1].positions, p, speed_m_s=4.0).trajectory
+    traj = thesis_flights(p)["spiral4"]
+    world = World(p, traj.sample(1.0).pos)
+    m = world.sample()  # one measurement, as a tick gets it
     rows: dict[str, float] = {}
     for name in CONTROLLERS:
         s = run_closed_loop(name, traj, p).summary()
         rows[f"step_{name}_median_us"] = s["step_us_median"]
         rows[f"step_{name}_p99_us"] = s["step_us_p99"]
         rows[f"loop_{name}_rtf"] = s["real_time_factor"]
+        pipe = ControlPipeline(make_controller(name, p, 250.0), traj)
+        c = pipe.controller
+        c.reset(c.estimate(m))
+        state, ref = c.estimate(m), pipe.references.at(1.004)
+        rows[f"stage_{name}_estimate_us"] = _median_us(lambda c=c: c.estimate(m), 1000)
+        rows[f"stage_{name}_predict_us"] = _median_us(lambda c=c, x=state, u=pipe.applied: c.predict(x, u, 0.004), 1000)
+        rows[f"stage_{name}_control_us"] = _median_us(lambda c=c, x=state, r=ref: c.control(x, r), 1000)
+    rows["stage_mixer_us"] = _median_us(lambda: pipe.mixer.allocate(p.weight_n, np.array([0.01, -0.01, 0.002])), 2000)
     t0 = time.perf_counter()
     table = ReferenceTable(traj, FlatnessMap(p), 250.0)
-    rows["reference_table_per_tick_us"] = (time.perf_counter() - t0) / len(table._rows) * 1e6
+    rows["reference_table_per_tick_us"] = (time.perf_counter() - t0) / len(table) * 1e6
     return rows
 
 
 def link_rows() -> dict[str, float]:
     from flightstack.estimation.noise import SensorNoise
-    from flightstack.link.hil import actuator_message, new_link, rotor_command, sensor_data, sensor_messages
+    from flightstack.link.hil import (
+        actuator_message,
+        new_link,
+        odometry_covariances,
+        rotor_command,
+        sensor_data,
+        sensor_messages,
+    )
     from flightstack.messages import SensorData
     from flightstack.model.attitude import quat_from_euler
 
     sitl, vehicle = new_link(1, 200), new_link(1, 1)
-    noise = SensorNoise()
+    covariances = odometry_covariances(SensorNoise())
     sample = SensorData(123_456, np.array([0.01, -0.02, 0.3]), np.array([0.5, -0.4, 9.7]), np.array([1.0, 2.0, 3.0]),
                         np.array([1.0, -2.0, 0.5]), quat_from_euler(np.array([0.1, -0.2, 0.7])),
                         np.array([0.2, -0.1, 0.05]))
 
     def down():
-        hil, odo = sensor_messages(sample, noise)
+        hil, odo = sensor_messages(sample, covariances)
         a, b = vehicle.parse_buffer(hil.pack(sitl) + odo.pack(sitl))
         return sensor_data(a, b)
 
@@ -288,6 +306,9 @@ ROWS = [
         (f"control step, {name}, median (spiral 4 m/s, noise)", f"step_{name}_median_us", "us"),
         (f"control step, {name}, 99th percentile", f"step_{name}_p99_us", "us"),
         (f"closed loop real-time factor, {name}", f"loop_{name}_rtf", "x"))],
+    *[(f"control stage, {name}: {stage}", f"stage_{name}_{stage}_us", "us")
+      for name in ("successive", "lqg", "feedback_lin", "geometric") for stage in ("estimate", "predict", "control")],
+    ("control stage: mixer", "stage_mixer_us", "us"),
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
     ("link codec, HIL_SENSOR + ODOMETRY out and decoded", "link_down_us", "us"),
     ("link codec, HIL_ACTUATOR_CONTROLS back and decoded", "link_up_us", "us"),

@@ -56,8 +56,8 @@ def _params(args: argparse.Namespace) -> int:
 
 def _plan(args: argparse.Namespace) -> int:
     # imported here: planning pulls in scipy and mavwp, which `flightstack params` does not need
-    from flightstack.mission.scenarios import SCENARIOS, load_scenario
-    from flightstack.mission.wpl import WaypointFileError, load_waypoints, parse_home
+    from flightstack.mission.scenarios import flight_request
+    from flightstack.mission.wpl import WaypointFileError, parse_home
     from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
 
@@ -74,20 +74,12 @@ def _plan(args: argparse.Namespace) -> int:
         params = load_vehicle_params(args.config) if args.config else VehicleParams()
         limits = Limits(tilt_max_deg=args.tilt_max, rotor_margin=args.rotor_margin)
         home = parse_home(args.home) if args.home else None
-        planner, time_s, speed = args.planner, args.time, args.speed
-        if args.waypoints in SCENARIOS:
-            scenario, wps = load_scenario(args.waypoints)
-            if planner is None:  # the scenario's own way of flying, unless told otherwise
-                planner = scenario.planner
-                if time_s is None and speed is None:
-                    time_s, speed = scenario.time_s, scenario.speed_m_s
-        else:
-            wps = load_waypoints(args.waypoints, home=home)
+        req = flight_request(args.waypoints, args.planner, args.time, args.speed, home)
+        wps, planner = req.waypoints, req.planner
         if home is not None and wps.home is None:
             print(f"flightstack plan: note: --home is not used, {args.waypoints} is in a local frame (or a scenario)",
                   file=sys.stderr)
-        planner = planner or "spline"
-        result = plan(planner, wps.positions, params, limits, time_s=time_s, speed_m_s=speed,
+        result = plan(planner, wps.positions, params, limits, time_s=req.time_s, speed_m_s=req.speed_m_s,
                       yaws_rad=wps.yaws, cubic=args.cubic)
     except InfeasibleRequest as exc:
         return fail(f"refused: {exc}", EXIT_INFEASIBLE, exc.report, exc.shortest_time_s)
@@ -135,8 +127,8 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.control.pipeline import ControlPipeline
     from flightstack.control.registry import make_controller
     from flightstack.loop import VehicleLoop
-    from flightstack.mission.scenarios import load_scenario
-    from flightstack.mission.wpl import WaypointFileError, load_waypoints
+    from flightstack.mission.scenarios import flight_request
+    from flightstack.mission.wpl import WaypointFileError
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
 
     if not args.autostart:
@@ -144,14 +136,9 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     try:
         params = load_vehicle_params(args.config) if args.config else VehicleParams()
-        if args.mission:
-            wps, planner, time_s, speed = load_waypoints(args.mission), args.planner or "spline", args.time, args.speed
-        else:
-            scenario, wps = load_scenario(args.scenario)
-            planner, time_s, speed = args.planner or scenario.planner, args.time, args.speed
-            if time_s is None and speed is None and planner == scenario.planner:
-                time_s, speed = scenario.time_s, scenario.speed_m_s
-        planned = plan(planner, wps.positions, params, time_s=time_s, speed_m_s=speed, yaws_rad=wps.yaws)
+        req = flight_request(args.mission or args.scenario, args.planner, args.time, args.speed)
+        planned = plan(req.planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
+                       yaws_rad=req.waypoints.yaws)
         host, port = args.sitl.rsplit(":", 1)
         controller = make_controller(args.controller, params, args.rate)
         pipeline = ControlPipeline(controller, planned.trajectory, delay_compensation=args.delay_comp == "on",

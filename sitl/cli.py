@@ -61,10 +61,10 @@ def _openloop(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from flightstack.control.registry import CONTROLLERS
-    from flightstack.mission.scenarios import SCENARIOS, load_scenario
+    from flightstack.estimation.noise import SensorNoise
+    from flightstack.mission.scenarios import SCENARIOS, flight_request
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from sitl.batch import run_closed_loop
-    from sitl.sensors import SensorNoise
 
     def fail(message: str, status: int = 2) -> int:
         if args.json:
@@ -81,12 +81,10 @@ def _run(args: argparse.Namespace) -> int:
             return fail(f"--{name.replace('_', '-')} must be positive")
     try:
         params = load_vehicle_params(args.config) if args.config else VehicleParams()
-        scenario, wps = load_scenario(args.scenario)
-        planner = args.planner or scenario.planner
-        time_s, speed = args.time, args.speed
-        if time_s is None and speed is None and planner == scenario.planner:
-            time_s, speed = scenario.time_s, scenario.speed_m_s
-        planned = plan(planner, wps.positions, params, time_s=time_s, speed_m_s=speed, yaws_rad=wps.yaws)
+        req = flight_request(args.scenario, args.planner, args.time, args.speed)
+        planner = req.planner
+        planned = plan(planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
+                       yaws_rad=req.waypoints.yaws)
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         return fail(f"plan refused: {exc}", 1)
     except (ParamError, ValueError) as exc:
@@ -139,8 +137,9 @@ def _serve(args: argparse.Namespace) -> int:
     import numpy as np
 
     from flightstack.estimation.noise import SensorNoise
-    from flightstack.mission.scenarios import load_scenario
-    from flightstack.mission.wpl import WaypointFileError, load_waypoints
+    from flightstack.mission.scenarios import flight_request
+    from flightstack.mission.wpl import WaypointFileError
+    from flightstack.trajectory.yaw import initial_yaw
     from sitl.server import SitlServer
     from sitl.world import World
 
@@ -151,11 +150,9 @@ def _serve(args: argparse.Namespace) -> int:
             start = np.array([float(v) for v in args.start.split(",")])
             if start.shape != (3,) or not np.all(np.isfinite(start)):
                 raise ValueError(f"--start must be X,Y,Z in metres, got {args.start!r}")
-        else:
-            wps = load_waypoints(args.mission) if args.mission else load_scenario(args.scenario)[1]
-            start = wps.positions[0]
-            given = wps.yaws[np.isfinite(wps.yaws)]
-            yaw = float(given[0]) if len(given) else 0.0
+        else:  # where the vehicle's trajectory through this mission starts
+            wps = flight_request(args.mission or args.scenario).waypoints
+            start, yaw = wps.positions[0], initial_yaw(wps.yaws)
         if not (args.rate > 0 and args.timeout > 0 and args.mass_scale > 0 and args.inertia_scale > 0):
             raise ValueError("--rate, --timeout, --mass-scale and --inertia-scale must be positive")
         world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
@@ -243,6 +240,16 @@ def _demo(args: argparse.Namespace) -> int:
     return summary["status"]
 
 
+def _plant_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of a simulated flight's plant side, the same for ``run`` and ``serve``."""
+    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="loop and sensor rate [Hz] (default 250)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
+    p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
+    p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
+    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (the model; the plant is scaled)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="The plant: truth dynamics, sensors, simulators.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -269,13 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V", help="spline cruise speed [m/s] (else mean speed)")
     req.add_argument("--time", type=float, metavar="T", help="total time [s]")
-    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
-    p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
-    p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
     p.add_argument("--delay-comp", choices=("on", "off"), default="on", help="one-step delay compensation")
-    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="control rate [Hz] (default 250)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
-    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (the model; the plant is scaled)")
+    _plant_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error per axis, rotor speeds, tilt")
     p.set_defaults(func=_run)
@@ -286,17 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scenario", default="spiral", help="start at this scenario's first waypoint (default spiral)")
     where.add_argument("--mission", metavar="FILE", help="start at this waypoint file's first waypoint")
     where.add_argument("--start", metavar="X,Y,Z", help="start position [m] ENU")
-    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="sensor rate [Hz] (default 250)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise seed (default 0)")
-    p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
-    p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
-    p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
+    _plant_arguments(p)
     p.add_argument("--timeout", type=float, default=2.0, metavar="S", help="wait for an answer this long (2 s)")
     p.add_argument("--on-timeout", choices=("stop", "wait"), default="stop", help="after a timeout (default stop)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after this much simulated time")
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock instead of in lockstep")
     p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
-    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
     p.set_defaults(func=_serve)
 
     p = sub.add_parser("demo", help="fly a scenario through both processes in lockstep and print the summary")

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.link.hil import new_link, rotor_command, sensor_messages
+from flightstack.link.hil import new_link, odometry_covariances, rotor_command, sensor_messages
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.scheduler import DeadlineScheduler
 
@@ -74,6 +74,7 @@ class SitlServer:
         self.on_timeout = on_timeout
         self.duration_usec = None if duration_s is None else round(duration_s * 1e6)
         self.mav = new_link(1, 200)
+        self.covariances = odometry_covariances(world.noise)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock, self.port = self.endpoint.sock, self.endpoint.port
         self.vehicle: tuple[str, int] | None = None
@@ -86,6 +87,22 @@ class SitlServer:
     def _say(self, message: str) -> None:
         self.stats.events.append(message)
         print(f"sitl serve: {message}", file=sys.stderr, flush=True)
+
+    def _send_sample(self):
+        """Sample the sensors now and send HIL_SENSOR + ODOMETRY in one datagram; the sample."""
+        sample = self.world.sample()
+        hil, odo = sensor_messages(sample, self.covariances)
+        self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
+        return sample
+
+    def _rotors(self, msg) -> np.ndarray:
+        """The rotor commands of an answer; bad controls are reported and stop the motors for the period."""
+        try:
+            return rotor_command(msg, self.world.truth.omega_max_rad_s)[0]
+        except ValueError as exc:
+            self.stats.bad_commands += 1
+            self._say(f"{exc}: motors stopped for this period")
+            return np.zeros(4)
 
     def _receive(self, deadline: float) -> list:
         self.sock.settimeout(max(deadline - time.monotonic(), 1e-4))
@@ -126,13 +143,7 @@ class SitlServer:
                     if msg.time_usec > t_usec:
                         self._say(f"answer for t = {msg.time_usec} us ahead of the sample at {t_usec} us: ignored")
                         continue
-                    try:
-                        rotors, _ = rotor_command(msg, self.world.truth.omega_max_rad_s)
-                    except ValueError as exc:
-                        self.stats.bad_commands += 1
-                        self._say(f"{exc}: motors stopped for this period")
-                        rotors = np.zeros(4)
-                    return rotors
+                    return self._rotors(msg)
             self.stats.timeouts += 1
             self._say(f"no actuator answer for the sample at t = {t_usec} us within {self.timeout_s:g} s")
             if self.on_timeout == "stop":
@@ -154,12 +165,7 @@ class SitlServer:
             if msg.time_usec != t_usec:
                 self.stats.late += 1
                 continue
-            try:
-                answer = rotor_command(msg, self.world.truth.omega_max_rad_s)[0]
-            except ValueError as exc:
-                self.stats.bad_commands += 1
-                self._say(f"{exc}: motors stopped for this period")
-                answer = np.zeros(4)
+            answer = self._rotors(msg)
         return answer, False
 
     def _serve_realtime(self) -> None:
@@ -180,9 +186,7 @@ class SitlServer:
             silent = time.monotonic() - self._last_heard > self.timeout_s
             if answer is not None:
                 w.held = answer  # the answer to the previous sample takes effect now
-            sample = w.sample()
-            hil, odo = sensor_messages(sample, w.noise)
-            self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
+            sample = self._send_sample()
             self._log_row()
             w.advance(self.period_usec, w.held)
             previous = sample.time_usec
@@ -211,9 +215,7 @@ class SitlServer:
             self.stats.wall_s = time.monotonic() - wall0
             return self.stats
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
-            sample = w.sample()
-            hil, odo = sensor_messages(sample, w.noise)
-            self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
+            sample = self._send_sample()
             answer = self._await_answer(sample.time_usec)
             if answer is None:
                 break

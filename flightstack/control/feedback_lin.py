@@ -72,8 +72,9 @@ and v = 0 forces e_xi = 0: the two thrust integrators then act as integral actio
 position. That is presumably what the thesis's simulation had (the plant's own
 derivatives; it does not say) and why it reports that feedback linearization holds
 position at the end; it is reported apart from the default. ``mass_tau_s = 1.0`` is the
-tested value; 0.3 s lost control on the start ramp of the spiral at 4 m/s with mass and
-inertia +50 % (that ramp asks 9.4 N of the 10.46 N the rotors have for that vehicle).
+tested value (``tests/control/test_feedback_lin.py``, and a row of
+``python -m benchmarks.closed_loop``); much faster estimates chase the noise of the start
+ramp, where the 4 m/s spiral with mass and inertia +50 % needs most of the rotors' thrust.
 """
 
 from __future__ import annotations

@@ -51,9 +51,7 @@ here scale with J, so both loops are second-order with a chosen frequency and da
 The position values are the paper's example (k_x = 16 m, k_v = 5.6 m). The attitude loop
 is five times faster than the position loop. The paper's attitude gains, scaled to this J
 (k_R / J ~ 107 1/s^2, k_Omega / J ~ 31 1/s), put a slow pole near k_R / k_Omega ~ 3.5 rad/s,
-below the position loop, and track the 4 m/s spiral with about four times the error of
-these. Small-angle, per axis, with the period's delay (2 ms of hold with compensation,
-6 ms without) the loop crosses over at 34 rad/s with a phase margin of 66 and 58 deg.
+below the position loop, which is why they are not the default.
 k_R, k_Omega are per body axis (diagonal), since J_zz ~ 1.8 J_xx. For the thesis vehicle
 (m = 0.468 kg, J = diag(4.856, 4.856, 8.801) 1e-3 kg m^2): k_x = 7.49 N/m, k_v = 2.62 N s/m,
 k_R = (1.94, 1.94, 3.52) 1e-1 N m/rad, k_Omega = (1.55, 1.55, 2.82) 1e-1 N m s/rad.

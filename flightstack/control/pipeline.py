@@ -49,6 +49,9 @@ class ReferenceTable:
         stacked = flatness.reference(trajectory.sample(np.arange(n) / rate_hz))
         self._rows = [_row(stacked, k, Reference) for k in range(n)]
 
+    def __len__(self) -> int:
+        return len(self._rows)
+
     def at(self, time_s: float) -> Reference:
         k = round(time_s * self.rate_hz)
         return self._rows[min(max(k, 0), len(self._rows) - 1)]

@@ -86,9 +86,8 @@ class ProcessNoise:
     deg), unmodelled rotor lag and, in the robustness runs, the mass and inertia errors.
     Those enter as accelerations; position and angle get a small density so that the
     filter never trusts its integrators blindly. The defaults were chosen in closed loop
-    (spiral at 4 m/s, default sensor noise): tracking error is the same from (0.03, 0.3)
-    to (1, 10) for (vel, rate); the rotor commands' tick-to-tick jitter falls from 20 to
-    2.5 rad/s between (1, 10) and (0.3, 1); lower densities trust the model more and make
+    (spiral at 4 m/s, default sensor noise) as a compromise: higher densities pass more
+    measurement noise into the rotor commands, lower ones trust the model more and make
     the altitude offset under a mass error larger (the model's thrust-to-acceleration gain
     is then wrong and the filter's velocity is biased).
     """

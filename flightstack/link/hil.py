@@ -63,8 +63,15 @@ def _diagonal_of_upper_triangle(values) -> np.ndarray:
     return np.array(d, dtype=float)
 
 
-def sensor_messages(sample: SensorData, noise: SensorNoise) -> tuple:
-    """(HIL_SENSOR, ODOMETRY) carrying ``sample`` (the sensor-side encoder)."""
+def odometry_covariances(noise: SensorNoise) -> tuple[list[float], list[float]]:
+    """ODOMETRY's (pose_covariance, velocity_covariance) for these noise settings; computed once, sent every tick."""
+    pose = _upper_triangle_diagonal(np.array([noise.pos_std_m] * 3 + [noise.att_std_rad] * 3) ** 2)
+    vel = _upper_triangle_diagonal(np.array([noise.vel_std_m_s] * 3 + [noise.rate_std_rad_s] * 3) ** 2)
+    return pose, vel
+
+
+def sensor_messages(sample: SensorData, covariances: tuple[list[float], list[float]]) -> tuple:
+    """(HIL_SENSOR, ODOMETRY) carrying ``sample``, with ``odometry_covariances`` (the sensor-side encoder)."""
     accel = flu_to_frd(np.asarray(sample.accel, float))
     gyro = flu_to_frd(np.asarray(sample.gyro, float))
     hil = mavlink.MAVLink_hil_sensor_message(
@@ -74,8 +81,7 @@ def sensor_messages(sample: SensorData, noise: SensorNoise) -> tuple:
     v_frd = R_ned_frd.T @ enu_to_ned(np.asarray(sample.vel, float))
     pos = enu_to_ned(np.asarray(sample.pos, float))
     rate = flu_to_frd(np.asarray(sample.body_rate, float))
-    pose_cov = _upper_triangle_diagonal(np.array([noise.pos_std_m] * 3 + [noise.att_std_rad] * 3) ** 2)
-    vel_cov = _upper_triangle_diagonal(np.array([noise.vel_std_m_s] * 3 + [noise.rate_std_rad_s] * 3) ** 2)
+    pose_cov, vel_cov = covariances
     odo = mavlink.MAVLink_odometry_message(
         sample.time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos, list(q_ned_frd), *v_frd,
         *rate, pose_cov, vel_cov, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
@@ -158,11 +164,11 @@ class WireCodec:
 
     def __init__(self, omega_max_rad_s: float, noise: SensorNoise):
         self.omega_max = omega_max_rad_s
-        self.noise = noise
+        self.covariances = odometry_covariances(noise)
         self.sitl, self.vehicle = new_link(1, 200), new_link(1, 1)
 
     def sensors(self, sample: SensorData) -> SensorData:
-        hil, odo = sensor_messages(sample, self.noise)
+        hil, odo = sensor_messages(sample, self.covariances)
         a, b = self.vehicle.parse_buffer(hil.pack(self.sitl) + odo.pack(self.sitl))
         return sensor_data(a, b)
 

@@ -171,6 +171,46 @@ def load_scenario(name: str) -> tuple[Scenario, WaypointList]:
     return scenario, WaypointList(positions=wps.positions, yaws=wps.yaws, source=name)
 
 
+@dataclass(frozen=True)
+class FlightRequest:
+    """What to fly and how: the waypoints, the planner and its time or speed request."""
+
+    waypoints: WaypointList
+    planner: str
+    time_s: float | None
+    speed_m_s: float | None
+
+
+def flight_request(source: str, planner: str | None = None, time_s: float | None = None,
+                   speed_m_s: float | None = None, home=None) -> FlightRequest:
+    """A scenario name or a waypoint file, and how to fly it.
+
+    A scenario flown with its own planner (or with none named) and no time or speed takes its
+    default request (``spiral``: spline at 4 m/s, ``linear63``: linear in 25 s); a file is flown
+    with the spline unless told otherwise. ``home`` is for global-frame files (``load_waypoints``).
+    """
+    if source in SCENARIOS:
+        scenario, wps = load_scenario(source)
+        planner = planner or scenario.planner
+        if time_s is None and speed_m_s is None and planner == scenario.planner:
+            time_s, speed_m_s = scenario.time_s, scenario.speed_m_s
+        return FlightRequest(wps, planner, time_s, speed_m_s)
+    return FlightRequest(load_waypoints(source, home=home), planner or "spline", time_s, speed_m_s)
+
+
+def thesis_flights(params) -> dict:
+    """The thesis's closed-loop runs (chapter 4) as planned trajectories, by name:
+    ``spiral4`` and ``spiral6`` (spline at 4 and 6 m/s) and ``linear63_40`` (linear in 40 s)."""
+    from flightstack.trajectory.planning import plan  # planning is heavier than reading files
+
+    spiral = load_scenario("spiral")[1].positions
+    return {
+        "spiral4": plan("spline", spiral, params, speed_m_s=4.0).trajectory,
+        "spiral6": plan("spline", spiral, params, speed_m_s=6.0).trajectory,
+        "linear63_40": plan("linear", load_scenario("linear63")[1].positions, params, time_s=40.0).trajectory,
+    }
+
+
 def write_scenario_files(directory: str | Path) -> list[Path]:
     """Write every scenario's waypoint file (local ENU, NaN yaw) into ``directory``; return the paths."""
     out = Path(directory)

@@ -66,21 +66,36 @@ class WaypointYaw:
         )
 
 
-def yaw_through(waypoint_yaws_rad) -> Callable[[np.ndarray], YawProfile]:
-    """A yaw profile maker for waypoint yaws (NaN: none given), to call with the times each waypoint is reached.
-
-    A NaN keeps the yaw of the waypoint before; leading NaNs take the first given yaw; with
-    no yaw given at all the yaw stays 0 (facing east, the thesis's convention).
-    """
+def filled_yaws(waypoint_yaws_rad) -> np.ndarray | None:
+    """Waypoint yaws with the gaps filled: a NaN keeps the yaw before, leading NaNs take the first
+    given yaw; None when no yaw is given at all."""
     yaws = np.asarray(waypoint_yaws_rad, dtype=float) if waypoint_yaws_rad is not None else np.array([np.nan])
     given = np.flatnonzero(np.isfinite(yaws))
     if len(given) == 0:
-        return lambda times: ConstantYaw(0.0)
+        return None
     filled = yaws.copy()
     filled[: given[0]] = yaws[given[0]]
     for i in range(given[0] + 1, len(filled)):
         if not np.isfinite(filled[i]):
             filled[i] = filled[i - 1]
+    return filled
+
+
+def initial_yaw(waypoint_yaws_rad) -> float:
+    """The yaw [rad] a flight through these waypoint yaws starts with (0, facing east, when none is given)."""
+    filled = filled_yaws(waypoint_yaws_rad)
+    return 0.0 if filled is None else float(filled[0])
+
+
+def yaw_through(waypoint_yaws_rad) -> Callable[[np.ndarray], YawProfile]:
+    """A yaw profile maker for waypoint yaws (NaN: none given), to call with the times each waypoint is reached.
+
+    Gaps are filled as ``filled_yaws`` says; with no yaw given at all the yaw stays 0 (facing
+    east, the thesis's convention).
+    """
+    filled = filled_yaws(waypoint_yaws_rad)
+    if filled is None:
+        return lambda times: ConstantYaw(0.0)
     if np.all(filled == filled[0]):
         return lambda times: ConstantYaw(float(filled[0]))
     return lambda times: WaypointYaw(times, filled)

@@ -17,13 +17,11 @@ from flightstack.control.feedback_lin_model import (
 )
 from flightstack.control.registry import make_controller
 from flightstack.messages import FlatSample, SensorData, State
-from flightstack.mission.scenarios import load_scenario
 from flightstack.model.attitude import body_rate_from_euler_rate, quat_from_euler, rotation_from_euler
 from flightstack.model.dynamics import euler_acc_from_torque
 from flightstack.model.flatness import FlatnessMap
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
-from flightstack.trajectory.planning import plan
 from sitl.batch import run_closed_loop
 from sitl.sensors import SensorNoise
 
@@ -251,39 +249,24 @@ def test_mass_estimate_from_the_accelerometer_converges():
 # --- closed loop -----------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def spiral4():
-    return plan("spline", load_scenario("spiral")[1].positions, P, speed_m_s=4.0).trajectory
-
-
-@pytest.fixture(scope="module")
-def spiral6():
-    return plan("spline", load_scenario("spiral")[1].positions, P, speed_m_s=6.0).trajectory
-
-
-@pytest.fixture(scope="module")
-def linear40():
-    return plan("linear", load_scenario("linear63")[1].positions, P, time_s=40.0).trajectory
-
-
-@pytest.mark.parametrize("path", ["spiral4", "linear40"])
-def test_closed_loop_tracks_within_a_centimetre_without_noise(path, request):
-    s = run_closed_loop("feedback_lin", request.getfixturevalue(path), P, noise=SensorNoise.off()).summary()
+@pytest.mark.parametrize("path", ["spiral4", "linear63_40"])
+def test_closed_loop_tracks_within_a_centimetre_without_noise(flights, path):
+    s = run_closed_loop("feedback_lin", flights[path], P, noise=SensorNoise.off()).summary()
     assert s["completed"], s["reason"]
     assert s["rmse_m"] <= 0.01 and s["final_error_m"] <= 1e-3, s
 
 
-@pytest.mark.parametrize("path", ["spiral4", "linear40"])
-def test_closed_loop_tracks_within_five_centimetres_with_default_noise(path, request):
-    s = run_closed_loop("feedback_lin", request.getfixturevalue(path), P).summary()
+@pytest.mark.parametrize("path", ["spiral4", "linear63_40"])
+def test_closed_loop_tracks_within_five_centimetres_with_default_noise(flights, path):
+    s = run_closed_loop("feedback_lin", flights[path], P).summary()
     assert s["completed"], s["reason"]
     assert s["rmse_m"] <= 0.05, s
 
 
-def test_heavier_vehicle_settles_at_the_predicted_offset_with_the_model_mass(spiral4):
+def test_heavier_vehicle_settles_at_the_predicted_offset_with_the_model_mass(flights):
     # ERRATA 10's model-based xi'' cannot see a mass error: the vehicle does NOT hold the end
     # point; it settles where K's position and acceleration terms cancel (steady_offset)
-    r = run_closed_loop("feedback_lin", spiral4, P, mass_scale=1.5, inertia_scale=1.5, noise=SensorNoise.off())
+    r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5, noise=SensorNoise.off())
     s = r.summary()
     assert s["completed"], s["reason"]
     predicted = FeedbackLinearization(P, RATE_HZ).steady_offset(1.5 * P.weight_n)
@@ -294,8 +277,8 @@ def test_heavier_vehicle_settles_at_the_predicted_offset_with_the_model_mass(spi
 
 
 @pytest.mark.parametrize("noise", [SensorNoise.off(), None], ids=["noise_off", "default_noise"])
-def test_heavier_vehicle_holds_the_end_point_with_the_mass_estimate(spiral4, noise):
-    r = run_closed_loop("feedback_lin", spiral4, P, mass_scale=1.5, inertia_scale=1.5, noise=noise,
+def test_heavier_vehicle_holds_the_end_point_with_the_mass_estimate(flights, noise):
+    r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5, noise=noise,
                         weights={"mass_tau_s": 1.0})
     s = r.summary()
     assert s["completed"], s["reason"]
@@ -304,8 +287,8 @@ def test_heavier_vehicle_holds_the_end_point_with_the_mass_estimate(spiral4, noi
     assert np.linalg.norm(np.mean(r.pos_m[last_s] - r.ref_pos_m[last_s], axis=0)) <= 0.01
 
 
-def test_delay_compensation_lowers_the_error_on_the_fast_spiral(spiral6):
-    on = run_closed_loop("feedback_lin", spiral6, P).summary()
-    off = run_closed_loop("feedback_lin", spiral6, P, delay_compensation=False).summary()
+def test_delay_compensation_lowers_the_error_on_the_fast_spiral(flights):
+    on = run_closed_loop("feedback_lin", flights["spiral6"], P).summary()
+    off = run_closed_loop("feedback_lin", flights["spiral6"], P, delay_compensation=False).summary()
     assert on["completed"] and off["completed"], (on["reason"], off["reason"])
     assert off["rmse_m"] > 2.0 * on["rmse_m"], (on, off)

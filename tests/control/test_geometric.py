@@ -13,7 +13,6 @@ from scipy.linalg import expm
 from flightstack.control.geometric import Geometric, attitude_error, desired_rotation, hat, vee
 from flightstack.control.registry import make_controller
 from flightstack.messages import Reference, State
-from flightstack.mission.scenarios import load_scenario
 from flightstack.model.attitude import (
     body_rate_from_euler_rate,
     euler_from_rotation,
@@ -25,7 +24,6 @@ from flightstack.model.attitude import (
 from flightstack.model.flatness import FlatnessMap
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
-from flightstack.trajectory.planning import plan
 from sitl.batch import run_closed_loop
 from sitl.sensors import SensorNoise
 
@@ -174,35 +172,25 @@ def test_gains_that_are_not_positive_and_finite_are_refused(gains):
 
 # --- closed loop ----------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def trajectories():
-    spiral = load_scenario("spiral")[1].positions
-    return {
-        "spiral_4m_s": plan("spline", spiral, PARAMS, speed_m_s=4.0).trajectory,
-        "spiral_6m_s": plan("spline", spiral, PARAMS, speed_m_s=6.0).trajectory,
-        "linear63_40s": plan("linear", load_scenario("linear63")[1].positions, PARAMS, time_s=40.0).trajectory,
-    }
-
-
-@pytest.mark.parametrize("scenario", ["spiral_4m_s", "linear63_40s"])
+@pytest.mark.parametrize("scenario", ["spiral4", "linear63_40"])
 @pytest.mark.parametrize(("noise", "bound_m"), [(SensorNoise.off(), 0.01), (SensorNoise(), 0.05)], ids=["off", "on"])
-def test_closed_loop_tracks_the_thesis_scenarios(trajectories, scenario, noise, bound_m):
-    summary = run_closed_loop("geometric", trajectories[scenario], PARAMS, noise=noise,
+def test_closed_loop_tracks_the_thesis_scenarios(flights, scenario, noise, bound_m):
+    summary = run_closed_loop("geometric", flights[scenario], PARAMS, noise=noise,
                               delay_compensation=True).summary()
     assert summary["completed"], summary["reason"]
     assert summary["rmse_m"] <= bound_m
 
 
-def test_delay_compensation_lowers_the_error_on_the_fast_spiral(trajectories):
-    on, off = (run_closed_loop("geometric", trajectories["spiral_6m_s"], PARAMS, delay_compensation=c).summary()
+def test_delay_compensation_lowers_the_error_on_the_fast_spiral(flights):
+    on, off = (run_closed_loop("geometric", flights["spiral6"], PARAMS, delay_compensation=c).summary()
                for c in (True, False))
     assert on["completed"] and off["completed"]
     # Without compensation the vehicle flies about one period ahead (6 m/s * 4 ms = 2.4 cm); with it, ~3 mm.
     assert off["rmse_m"] > 2.0 * on["rmse_m"]
 
 
-def test_with_mass_and_inertia_50_percent_high_it_completes_and_hovers_at_the_pd_offset(trajectories):
-    result = run_closed_loop("geometric", trajectories["spiral_4m_s"], PARAMS, mass_scale=1.5, inertia_scale=1.5)
+def test_with_mass_and_inertia_50_percent_high_it_completes_and_hovers_at_the_pd_offset(flights):
+    result = run_closed_loop("geometric", flights["spiral4"], PARAMS, mass_scale=1.5, inertia_scale=1.5)
     summary = result.summary()
     assert summary["completed"], summary["reason"]
     # No integral action: at hover F_d = 1.5 m g e_z, so k_x e_z + k_v v_z = -0.5 m g. The predictor models the

@@ -10,13 +10,11 @@ from flightstack.control.lqg import LQG, hover_jacobians, rhs, tracking_transfor
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.estimation.kalman import ReferencePoint, output_matrix, steady_state
 from flightstack.messages import SensorData
-from flightstack.mission.scenarios import load_scenario
 from flightstack.model.attitude import euler_rate_matrix, quat_from_euler
 from flightstack.model.flatness import FlatnessMap
 from flightstack.model.mixer import Mixer
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
-from flightstack.trajectory.planning import plan
 from sitl.batch import run_closed_loop
 from sitl.plant import Plant
 from sitl.sensors import SensorModel, SensorNoise
@@ -24,16 +22,6 @@ from sitl.sensors import SensorModel, SensorNoise
 P = VehicleParams()
 RATE_HZ = 250.0
 CTRL = LQG(P, RATE_HZ)
-
-
-@pytest.fixture(scope="module")
-def scenarios():
-    spiral = load_scenario("spiral")[1].positions
-    return {
-        "spiral4": plan("spline", spiral, P, speed_m_s=4.0).trajectory,
-        "spiral6": plan("spline", spiral, P, speed_m_s=6.0).trajectory,
-        "linear63_40": plan("linear", load_scenario("linear63")[1].positions, P, time_s=40.0).trajectory,
-    }
 
 
 # --- linearization (2.24-2.28) -----------------------------------------------------------
@@ -242,17 +230,17 @@ def test_reset_starts_the_filter_at_the_state():
 # --- closed loop ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", ["spiral4", "linear63_40"])
-def test_tracks_within_the_acceptance_with_default_noise(scenarios, name):
-    s = run_closed_loop("lqg", scenarios[name], P).summary()
+def test_tracks_within_the_acceptance_with_default_noise(flights, name):
+    s = run_closed_loop("lqg", flights[name], P).summary()
     assert s["completed"], s["reason"]
     assert s["rmse_m"] <= 0.15  # issue acceptance
     assert s["rmse_m"] <= 0.02  # what it does (about 4.5 mm): a regression guard
 
 
-def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(scenarios):
+def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(flights):
     """Thesis 4.1.3-4.1.4 and ERRATA 9: no integral action; the missing thrust dF = 0.5 m g needs a
     position error, e_z = -dF / (K_F,vz k) with the regulator's vertical-velocity gain."""
-    r = run_closed_loop("lqg", scenarios["spiral4"], P, mass_scale=1.5, inertia_scale=1.5)
+    r = run_closed_loop("lqg", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5)
     s = r.summary()
     assert s["completed"], s["reason"]
     dz = r.pos_m[-1, 2] - r.ref_pos_m[-1, 2]
@@ -261,9 +249,9 @@ def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_off
     assert np.linalg.norm(r.pos_m[-1, :2] - r.ref_pos_m[-1, :2]) < 0.03  # low, but on x and y
 
 
-def test_delay_compensation_lowers_the_error_at_6_m_s(scenarios):
-    on = run_closed_loop("lqg", scenarios["spiral6"], P, delay_compensation=True).summary()
-    off = run_closed_loop("lqg", scenarios["spiral6"], P, delay_compensation=False).summary()
+def test_delay_compensation_lowers_the_error_at_6_m_s(flights):
+    on = run_closed_loop("lqg", flights["spiral6"], P, delay_compensation=True).summary()
+    off = run_closed_loop("lqg", flights["spiral6"], P, delay_compensation=False).summary()
     assert on["completed"] and off["completed"] and on["rmse_m"] < off["rmse_m"]
 
 

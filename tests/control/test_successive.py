@@ -4,12 +4,10 @@ import numpy as np
 import pytest
 
 from flightstack.control.successive import SuccessiveLinearization, inner_gain_rule
-from flightstack.mission.scenarios import load_scenario
-from flightstack.model.flatness import FlatnessMap
 from flightstack.messages import State
+from flightstack.model.flatness import FlatnessMap
 from flightstack.params import VehicleParams
 from flightstack.trajectory.analytic import Sinusoid
-from flightstack.trajectory.planning import plan
 from sitl.batch import run_closed_loop
 from sitl.sensors import SensorNoise
 
@@ -17,20 +15,10 @@ P = VehicleParams()
 CTRL = SuccessiveLinearization(P, 250.0)
 
 
-@pytest.fixture(scope="module")
-def scenarios():
-    spiral = load_scenario("spiral")[1].positions
-    return {
-        "spiral4": plan("spline", spiral, P, speed_m_s=4.0).trajectory,
-        "spiral6": plan("spline", spiral, P, speed_m_s=6.0).trajectory,
-        "linear63_40": plan("linear", load_scenario("linear63")[1].positions, P, time_s=40.0).trajectory,
-    }
-
-
 def test_discrete_closed_loops_are_stable_and_the_inner_is_faster():
     assert CTRL.outer.spectral_radius < 1 and CTRL.inner.spectral_radius < 1
     # continuous-time equivalents log(z) / dt: the inner loop's slowest pole is faster than the outer's
-    slowest = lambda d: np.min(np.abs(np.log(d.poles) * 250.0))  # noqa: E731
+    slowest = lambda d: np.min(np.abs(np.log(d.poles) * 250.0))
     assert slowest(CTRL.inner) > 3 * slowest(CTRL.outer)
 
 
@@ -55,22 +43,22 @@ def test_on_the_reference_it_commands_the_reference_wrench(t):
 
 
 @pytest.mark.parametrize("name", ["spiral4", "linear63_40"])
-def test_tracks_to_a_centimetre_without_noise_and_to_five_with_it(scenarios, name):
-    clean = run_closed_loop("successive", scenarios[name], P, noise=SensorNoise.off()).summary()
-    noisy = run_closed_loop("successive", scenarios[name], P, seed=1).summary()
+def test_tracks_to_a_centimetre_without_noise_and_to_five_with_it(flights, name):
+    clean = run_closed_loop("successive", flights[name], P, noise=SensorNoise.off()).summary()
+    noisy = run_closed_loop("successive", flights[name], P, seed=1).summary()
     assert clean["completed"] and noisy["completed"]
     assert clean["rmse_m"] <= 0.01 and noisy["rmse_m"] <= 0.05
 
 
-def test_delay_compensation_lowers_the_error_at_6_m_s(scenarios):
-    on = run_closed_loop("successive", scenarios["spiral6"], P, delay_compensation=True).summary()
-    off = run_closed_loop("successive", scenarios["spiral6"], P, delay_compensation=False).summary()
+def test_delay_compensation_lowers_the_error_at_6_m_s(flights):
+    on = run_closed_loop("successive", flights["spiral6"], P, delay_compensation=True).summary()
+    off = run_closed_loop("successive", flights["spiral6"], P, delay_compensation=False).summary()
     assert on["completed"] and off["completed"] and on["rmse_m"] < off["rmse_m"]
 
 
-def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(scenarios):
+def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(flights):
     """Thesis 4.1.3 and ERRATA 9: no integral action, so the extra weight leaves z low at the end."""
-    r = run_closed_loop("successive", scenarios["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
+    r = run_closed_loop("successive", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
                         noise=SensorNoise.off())
     s = r.summary()
     assert s["completed"]

@@ -15,6 +15,7 @@ from flightstack.link.hil import (
     actuator_message,
     new_link,
     noise_from_odometry,
+    odometry_covariances,
     rotor_command,
     sensor_data,
     sensor_messages,
@@ -25,6 +26,7 @@ from flightstack.model.attitude import quat_from_euler
 
 SITL, VEHICLE = new_link(1, 200), new_link(1, 1)
 NOISE = SensorNoise()
+COV = odometry_covariances(NOISE)
 W_MAX = 296.2
 
 
@@ -47,7 +49,7 @@ angles = st.tuples(st.floats(-1.4, 1.4), st.floats(-1.4, 1.4), st.floats(-3.1, 3
 @given(pos=vec, vel=vec, rate=vec, euler=angles)
 def test_a_sample_survives_the_wire_to_float32_precision(pos, vel, rate, euler):
     s = SensorData(10_000, rate * 0.1, vel * 0.2, pos, vel, quat_from_euler(np.array(euler)), rate * 0.1)
-    hil, odo = (wire(m) for m in sensor_messages(s, NOISE))
+    hil, odo = (wire(m) for m in sensor_messages(s, COV))
     back = sensor_data(hil, odo)
     assert back.time_usec == s.time_usec
     for f in ("gyro", "accel", "pos", "vel", "body_rate"):
@@ -57,7 +59,7 @@ def test_a_sample_survives_the_wire_to_float32_precision(pos, vel, rate, euler):
 
 def test_fields_mean_what_common_xml_says():
     s = sample(euler=(0.0, 0.0, 0.0), vel=(1.0, 0.0, 0.0))  # nose east, flying east
-    hil, odo = (wire(m) for m in sensor_messages(s, NOISE))
+    hil, odo = (wire(m) for m in sensor_messages(s, COV))
     assert hil.fields_updated == HIL_SENSOR_UPDATED_FIELDS
     assert hil.zacc == pytest.approx(-9.7, rel=1e-6)  # FRD: specific force up reads negative z
     assert (odo.frame_id, odo.child_frame_id) == (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD)
@@ -71,8 +73,8 @@ def test_fields_mean_what_common_xml_says():
 
 
 def test_mismatched_or_misframed_odometry_is_refused():
-    hil, odo = (wire(m) for m in sensor_messages(sample(), NOISE))
-    later = wire(sensor_messages(SensorData(**{**sample().__dict__, "time_usec": 999}), NOISE)[1])
+    hil, odo = (wire(m) for m in sensor_messages(sample(), COV))
+    later = wire(sensor_messages(SensorData(**{**sample().__dict__, "time_usec": 999}), COV)[1])
     with pytest.raises(ValueError, match="do not match"):
         sensor_data(hil, later)
     odo.child_frame_id = mavlink.MAV_FRAME_BODY_FLU if hasattr(mavlink, "MAV_FRAME_BODY_FLU") else 99
