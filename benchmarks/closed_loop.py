@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
             "spiral6_comp_on_mm", "spiral6_comp_off_mm", "heavy_final_mm", "heavy_final_z_mm"]
     print(f"{'controller':<13}" + "".join(f"{c.replace('_mm', ''):>22}" for c in cols) + f"{'heavy done':>12}")
     for name, row in rows.items():
-        print(f"{name:<13}" + "".join(f"{row[c]:>22.2f}" for c in cols) + f"{str(row['heavy_completed']):>12}")
+        print(f"{name:<13}" + "".join(f"{row[c]:>22.2f}" for c in cols) + f"{row['heavy_completed']!s:>12}")
     for label, value in rows_extra.items():
         print(f"{label}: {value:.2f}")
     return 0

@@ -40,7 +40,7 @@ def main() -> int:
         a, wall = flight(grid, commands, r0, p)
         b, _ = flight(tuple(g / 2 for g in grid), commands, r0, p)
         tag = "  (default)" if grid == DEFAULT_GRID else ""
-        print(f"{str(grid):<36} {np.linalg.norm(a - b):>18.3e} {10.0 / wall:>12.0f}{tag}")
+        print(f"{grid!s:<36} {np.linalg.norm(a - b):>18.3e} {10.0 / wall:>12.0f}{tag}")
     return 0
 
 

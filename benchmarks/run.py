@@ -165,7 +165,7 @@ def control_rows() -> dict[str, float]:
         rows[f"step_{name}_median_us"] = s["step_us_median"]
         rows[f"step_{name}_p99_us"] = s["step_us_p99"]
         rows[f"loop_{name}_rtf"] = s["real_time_factor"]
-        pipe = ControlPipeline(make_controller(name, p, 250.0), traj)
+        pipe = ControlPipeline.following(make_controller(name, p, 250.0), traj)
         c = pipe.controller
         c.reset(c.estimate(m))
         state, ref = c.estimate(m), pipe.references.at(1.004)
@@ -218,7 +218,7 @@ def lockstep_rows() -> dict[str, float]:
     from sitl.batch import run_closed_loop
     from sitl.cli import lockstep_flight
 
-    summary, _ = lockstep_flight("spiral", "successive")
+    summary, _ = lockstep_flight("spiral", "successive", airborne=True)  # the in-process loop's flight
     p = VehicleParams()
     traj = plan("spline", load_scenario("spiral")[1].positions, p, speed_m_s=4.0).trajectory
     inproc = run_closed_loop("successive", traj, p)

@@ -15,17 +15,13 @@ Exit status: 0 done (``plan``: feasible), 1 infeasible or refused, 2 bad input, 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
 from flightstack import __version__
-from flightstack.params import (
-    ParamError,
-    VehicleParams,
-    field_info,
-    load_vehicle_params,
-    to_toml,
-)
+from flightstack.config import CONTROLLER_NAMES, Config, config_toml, load_config, vehicle_params
+from flightstack.params import ParamError, VehicleParams, field_info
 
 EXIT_INFEASIBLE = 1
 EXIT_BAD_INPUT = 2
@@ -33,12 +29,13 @@ EXIT_BAD_INPUT = 2
 
 def _params(args: argparse.Namespace) -> int:
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        config = load_config(args.config) if args.config else Config()
     except ParamError as exc:
         print(f"flightstack params: {exc}", file=sys.stderr)
         return 2
+    params = config.vehicle
     if args.toml:
-        sys.stdout.write(to_toml(params))
+        sys.stdout.write(config_toml(config))
         return 0
     derived = params.derived()
     if args.json:
@@ -71,7 +68,7 @@ def _plan(args: argparse.Namespace) -> int:
         return status
 
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        params = vehicle_params(args.config)
         limits = Limits(tilt_max_deg=args.tilt_max, rotor_margin=args.rotor_margin)
         home = parse_home(args.home) if args.home else None
         req = flight_request(args.waypoints, args.planner, args.time, args.speed, home)
@@ -127,25 +124,44 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.control.pipeline import ControlPipeline
     from flightstack.control.registry import make_controller
     from flightstack.loop import VehicleLoop
+    from flightstack.mission.flight import FlightExecutive
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+    from flightstack.vehicle import Vehicle
 
     if not args.autostart:
         print("flightstack run: without a ground station the mission needs --autostart", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
-        req = flight_request(args.mission or args.scenario, args.planner, args.time, args.speed)
+        config = load_config(args.config) if args.config else Config()
+        params, settings = config.vehicle, config.loop
+        # a flag given on the command line wins over the file
+        controller_name = args.controller or settings.controller
+        rate_hz = args.rate if args.rate is not None else settings.rate_hz
+        delay_comp = (args.delay_comp == "on") if args.delay_comp is not None else settings.delay_compensation
+        sensor_timeout_s = args.sensor_timeout if args.sensor_timeout is not None else settings.sensor_timeout_s
+        flight = config.flight if args.settle is None else dataclasses.replace(config.flight, settle_s=args.settle)
+        req = flight_request(args.mission or args.scenario, args.planner or settings.planner or None, args.time,
+                             args.speed)
         planned = plan(req.planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
                        yaws_rad=req.waypoints.yaws)
         host, port = args.sitl.rsplit(":", 1)
-        controller = make_controller(args.controller, params, args.rate)
-        pipeline = ControlPipeline(controller, planned.trajectory, delay_compensation=args.delay_comp == "on",
-                                   tail_s=args.settle + 1.0)
-        loop = VehicleLoop(pipeline, sitl=(host, int(port)), sensor_timeout_s=args.sensor_timeout,
-                           end_s=planned.trajectory.duration + args.settle, log_path=args.log,
-                           realtime=args.realtime)
+        rates = settings.rates(rate_hz)
+        controller = make_controller(controller_name, params, rate_hz)
+        pipeline = ControlPipeline(controller, delay_compensation=delay_comp)
+        mission = planned.trajectory
+        executive = FlightExecutive(mission, pipeline.table(mission), pipeline.table, pipeline.period_usec, flight,
+                                    airborne=args.airborne)
+        # in the air the flight ends after the hover at the end; from the ground it ends at touchdown
+        end_s = mission.duration + flight.settle_s if args.airborne else None
+        if args.duration is not None:
+            if not args.duration > 0:
+                raise ValueError(f"--duration must be positive, got {args.duration:g}")
+            end_s = args.duration
+        loop = VehicleLoop(Vehicle(pipeline, executive), sitl=(host, int(port)), sensor_timeout_s=sensor_timeout_s,
+                           end_s=end_s, log_path=args.log, realtime=args.realtime, verbose=not args.json, rates=rates,
+                           end_reason="duration reached" if args.duration is not None else "mission complete")
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         print(f"flightstack run: plan refused: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
@@ -156,10 +172,13 @@ def _run(args: argparse.Namespace) -> int:
         summary = loop.run()
     finally:
         loop.close()
-    out = {"status": summary.status, "reason": summary.reason, "ticks": summary.ticks, "flown_s": summary.flown_s,
+    out = {"status": summary.status, "reason": summary.reason, "controller": controller_name, "rate_hz": rate_hz,
+           "planner": req.planner, "delay_compensation": delay_comp, "ticks": summary.ticks, "flown_s": summary.flown_s,
            "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
            "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s, "timing": summary.timing,
-           "dropped_samples": summary.dropped}
+           "dropped_samples": summary.dropped,
+           "events": [{"time_s": t * 1e-6, "event": what} for t, what in summary.events],
+           "stages_us": summary.stages_us}
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -210,19 +229,26 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--scenario", help="spiral or linear63")
     what.add_argument("--mission", metavar="FILE", help="a QGC WPL 110 waypoint file (local frames)")
     p.add_argument("--autostart", action="store_true", help="arm and fly at once (no ground station)")
-    p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
-    p.add_argument("--planner", choices=("spline", "linear", "minsnap"))
+    p.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the config's [loop], else successive")
+    p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
+                   help="default: the config's, else the scenario's own, else spline")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V")
     req.add_argument("--time", type=float, metavar="T")
     p.add_argument("--sitl", default="127.0.0.1:4560", metavar="HOST:PORT", help="where sitl serve listens")
-    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="control rate [Hz] (default 250)")
-    p.add_argument("--delay-comp", choices=("on", "off"), default="on")
+    p.add_argument("--rate", type=float, metavar="HZ", help="control rate [Hz] (default 250)")
+    p.add_argument("--delay-comp", choices=("on", "off"), help="one-step delay compensation (default on)")
     p.add_argument("--realtime", action="store_true", help="tick on the monotonic clock (with sitl serve --realtime)")
-    p.add_argument("--sensor-timeout", type=float, default=2.0, metavar="S", help="failsafe after this long")
-    p.add_argument("--settle", type=float, default=3.0, metavar="S", help="hover at the end this long (3 s)")
+    p.add_argument("--sensor-timeout", type=float, metavar="S", help="failsafe after this long (default 2 s)")
+    p.add_argument("--settle", type=float, metavar="S", help="hover at the end this long (default 3 s)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="end the run after this much flight time (a timing test), wherever the flight is")
+    p.add_argument("--airborne", action="store_true",
+                   help="the vehicle starts hovering at the first waypoint (sitl serve --airborne): no takeoff, "
+                        "no landing, the flight the in-process loop flies")
     p.add_argument("--log", metavar="FILE.csv", help="onboard log (see flightstack/loop.py for the columns)")
-    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
+    p.add_argument("--config", metavar="FILE",
+                   help="TOML with [vehicle], [loop] and [flight] tables (flightstack params --toml prints one)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_run)
     return parser

@@ -4,7 +4,9 @@ The clock is the sensors' ``time_usec`` (lockstep): every HIL_SENSOR + ODOMETRY 
 one tick. Per tick: the pair becomes ``SensorData`` (``link/hil.py``), the control
 pipeline (``control/pipeline.py``: estimate, delay compensation, reference, controller,
 mixer) makes the command for one period later, and a HIL_ACTUATOR_CONTROLS answering the
-sample's ``time_usec`` goes back. The vehicle announces itself with HEARTBEATs until the
+sample's ``time_usec`` goes back. What to fly is the flight executive's
+(``mission/flight.py``, through ``vehicle.py``): with autostart it arms, takes off, flies
+the mission, hovers and lands, and the run ends at touchdown. The vehicle announces itself with HEARTBEATs until the
 first sensors arrive, and ends with a HEARTBEAT in MAV_STATE_POWEROFF.
 
 **Real time** (``realtime=True``): the vehicle ticks on its own monotonic clock at the
@@ -16,28 +18,38 @@ are in the summary.
 Failsafe: no sensors for ``sensor_timeout_s`` -> the motors are commanded to stop
 (disarmed), a clear message, exit status 3.
 
-Onboard log (CSV with a header): per tick ``time_usec``, the reference position [m] ENU,
-the estimated position [m] ENU, the rotor commands [rad/s], the saturation flag and the
-tick's compute time [us].
+Onboard log (CSV with a header, ``LOG_COLUMNS``): per tick ``time_usec`` of the sample
+answered, the mode after the tick, the reference position [m] ENU (the measured position
+while on the ground), the measured position [m] ENU, the rotor commands [rad/s] (zeros
+with the motors stopped), the saturation flag, the tick's compute time [us] (decoding
+the sample, the vehicle's logic, encoding and sending the answer) and, in real time, the
+tick's period error [us] (start minus deadline; nan when the vehicle ticks on the
+sensors).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.control.pipeline import ControlPipeline
-from flightstack.estimation.direct import state_from_measurement
+from flightstack.control.pipeline import StageTimes
 from flightstack.link.hil import actuator_message, new_link, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
+from flightstack.mission.commander import Mode
+from flightstack.rates import RateTable
 from flightstack.scheduler import DeadlineScheduler
+from flightstack.vehicle import Vehicle
 
 EXIT_SENSOR_LOSS = 3
-LOG_COLUMNS = "time_usec,ref_x,ref_y,ref_z,est_x,est_y,est_z,cmd1,cmd2,cmd3,cmd4,saturated,compute_us"
+LOG_COLUMNS = ("time_usec,mode,ref_x,ref_y,ref_z,est_x,est_y,est_z,cmd1,cmd2,cmd3,cmd4,saturated,compute_us,"
+               "period_error_us")
+TRACKED = (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION)
+"""the modes whose ticks count in the tracking RMSE (landing aims below the ground on purpose)"""
 
 
 @dataclass
@@ -55,22 +67,37 @@ class RunSummary:
     """real time: the scheduler's period error, overruns and compute time; {} in lockstep"""
     dropped: int = 0
     """real time: samples superseded by a newer one before a tick took them"""
+    events: list = field(default_factory=list)
+    """(time_usec, what happened): the mode changes and the failsafe"""
+    stages_us: dict = field(default_factory=dict)
+    """p50 / p99 / max [us] per stage of the ticks the controller ran: estimate, predict, reference,
+    control, mixer; and link (decoding the sample, encoding and sending the answer) on every tick"""
 
 
 class VehicleLoop:
-    def __init__(self, pipeline: ControlPipeline, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
+    def __init__(self, vehicle: Vehicle, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
                  sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None,
-                 realtime: bool = False):
-        self.pipeline = pipeline
+                 realtime: bool = False, verbose: bool = False, end_reason: str = "mission complete",
+                 rates: RateTable | None = None):
+        self.vehicle = vehicle
         self.sitl = sitl
         self.sensor_timeout_s = sensor_timeout_s
         self.end_usec = None if end_s is None else round(end_s * 1e6)
+        self.end_reason = end_reason
+        rate = vehicle.pipeline.controller.rate_hz
+        self.rates = rates if rates is not None else RateTable(rate, {"control": rate, "log": rate, "progress": 1.0})
+        if self.rates.base_rate_hz != rate:
+            raise ValueError(f"the rates table's base {self.rates.base_rate_hz:g} Hz is not the control rate {rate:g} Hz")
+        """what the summary says when the run ends at ``end_s``"""
         self.mav = new_link(1, 1)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock = self.endpoint.sock
-        self.omega_max = pipeline.controller.params.omega_max_rad_s
+        self.omega_max = vehicle.pipeline.controller.params.omega_max_rad_s
         self.realtime = realtime
+        self.verbose = verbose
         self.dropped = 0
+        self.events: list[tuple[int, str]] = []
+        self._decode_ns = 0
 
     def close(self) -> None:
         self.endpoint.close()
@@ -89,18 +116,21 @@ class VehicleLoop:
                 if not pending.get("started"):
                     self._heartbeat(mavlink.MAV_STATE_STANDBY)
                 continue
+            t0 = time.perf_counter_ns()
             for msg in self.mav.parse_buffer(data) or []:
                 if msg.get_type() in ("HIL_SENSOR", "ODOMETRY"):
                     pending.setdefault(msg.time_usec, {})[msg.get_type()] = msg
                     pair = pending[msg.time_usec]
                     if len(pair) == 2:
                         del pending[msg.time_usec]
-                        return sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+                        sample = sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+                        self._decode_ns = time.perf_counter_ns() - t0
+                        return sample
         return None
 
     def _newest_sample(self, pending: dict):
         """Real time: everything that has arrived, without waiting; the newest complete sample or None."""
-        newest = None
+        newest, t0 = None, time.perf_counter_ns()
         for msg in self.endpoint.waiting(self.mav):
             if msg.get_type() not in ("HIL_SENSOR", "ODOMETRY"):
                 continue
@@ -111,6 +141,7 @@ class VehicleLoop:
                 if newest is not None:
                     self.dropped += 1
                 newest = sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+        self._decode_ns = time.perf_counter_ns() - t0
         return newest
 
     def _samples(self, pending: dict, sched):
@@ -132,13 +163,14 @@ class VehicleLoop:
                 self._heartbeat(mavlink.MAV_STATE_STANDBY)
 
     def run(self) -> RunSummary:
-        p = self.pipeline
+        v, p = self.vehicle, self.vehicle.pipeline
         pending: dict = {}
-        errors, compute, ticks, t_usec = [], [], 0, 0
+        errors, compute, ticks, t_usec, said = [], [], 0, 0, None
         wall0 = time.monotonic()
         self._heartbeat(mavlink.MAV_STATE_STANDBY)
-        status, reason = 0, "mission complete"
-        sched = DeadlineScheduler(self.pipeline.controller.rate_hz) if self.realtime else None
+        status, reason = 0, self.end_reason
+        sched = DeadlineScheduler(p.controller.rate_hz) if self.realtime else None
+        stages = p.stage_times = StageTimes()
         samples = self._samples(pending, sched)
         while self.end_usec is None or t_usec < self.end_usec:
             m = next(samples)
@@ -146,27 +178,47 @@ class VehicleLoop:
                 self.sock.sendto(actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
                                                   lockstep=True).pack(self.mav), self.sitl)
                 status, reason = EXIT_SENSOR_LOSS, f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped"
+                self.events.append((t_usec, reason))
                 print(f"flightstack run: {reason}", file=sys.stderr, flush=True)
                 break
-            if ticks == 0:
-                pending["started"] = True
-                p.reset(state_from_measurement(m))
+            pending["started"] = True
             c0 = time.perf_counter_ns()
-            cmd = p.tick(m)
-            out = actuator_message(cmd.rotor_speed, self.omega_max, m.time_usec, armed=True, lockstep=True)
-            self.sock.sendto(out.pack(self.mav), self.sitl)
-            compute.append((time.perf_counter_ns() - c0) / 1e3)
+            out = v.tick(m)
+            c1 = time.perf_counter_ns()
+            msg = actuator_message(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed, lockstep=True)
+            self.sock.sendto(msg.pack(self.mav), self.sitl)
+            c2 = time.perf_counter_ns()
+            stages.add(link=self._decode_ns + c2 - c1)
+            compute.append((self._decode_ns + c2 - c0) / 1e3)
             if sched is not None:
                 sched.record_compute(compute[-1] * 1e-6)
             t_usec = m.time_usec
-            ref = p.references.at(t_usec * 1e-6).sample.pos
-            errors.append(np.linalg.norm(m.pos - ref))
-            self.endpoint.write_row(",".join([str(t_usec), *(repr(float(v)) for v in (*ref, *m.pos, *cmd.rotor_speed)),
-                                              str(int(cmd.saturated)), f"{compute[-1]:.1f}"]))
+            for tr in out.transitions:
+                self.events.append((t_usec, tr.reason))
+                if self.verbose:
+                    print(f"flightstack run: t = {t_usec * 1e-6:.3f} s: {tr.reason}", file=sys.stderr, flush=True)
+            ref = v.executive.at(t_usec * 1e-6).sample.pos if v.executive.phase is not None else m.pos
+            if out.mode in TRACKED:
+                errors.append(np.linalg.norm(m.pos - ref))
+            late = sched.stats.period_error_us[-1] if sched is not None else math.nan
+            if self.verbose and self.rates.is_due("progress", ticks) and errors:
+                print(f"flightstack run: t = {t_usec * 1e-6:6.1f} s  {out.mode.value:<8} altitude {m.pos[2]:6.2f} m  "
+                      f"speed {np.linalg.norm(m.vel):5.2f} m/s  error {errors[-1] * 100:5.2f} cm", file=sys.stderr,
+                      flush=True)
+            self.endpoint.write_row(",".join([str(t_usec), out.mode.value,
+                                              *(repr(float(x)) for x in (*ref, *m.pos, *out.rotor_speed)),
+                                              str(int(out.saturated)), f"{compute[-1]:.1f}", f"{late:.1f}"]))
             ticks += 1
+            if v.executive.finished:
+                reason = "landed and disarmed"
+                break
+            if v.executive.prearm not in (None, said):
+                said = v.executive.prearm
+                print(f"flightstack run: {said}; not arming yet", file=sys.stderr, flush=True)
         self._heartbeat(mavlink.MAV_STATE_POWEROFF)
         err = np.array(errors) if errors else np.array([np.nan])
         comp = np.array(compute) if compute else np.array([np.nan])
         return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
                           float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason,
-                          sched.stats.summary() if sched is not None else {}, self.dropped)
+                          sched.stats.summary() if sched is not None else {}, self.dropped, list(self.events),
+                          stages.summary())

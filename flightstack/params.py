@@ -187,18 +187,23 @@ def params_from_mapping(table: dict[str, Any], path: str | Path | None = None) -
     return VehicleParams(**values)
 
 
-def load_vehicle_params(path: str | Path) -> VehicleParams:
-    """Load a complete ``[vehicle]`` table from a TOML file (see module docstring)."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's tables; ParamError naming the file when it cannot be read or parsed."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
-            doc = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
         raise ParamError("file not found", path=path) from None
     except OSError as exc:
         raise ParamError(f"cannot read: {exc.strerror}", path=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"not valid TOML: {exc}", path=path) from None
+
+
+def load_vehicle_params(path: str | Path) -> VehicleParams:
+    """Load a complete ``[vehicle]`` table from a TOML file (see module docstring)."""
+    doc = read_toml(path)
     for key in doc:
         if key != "vehicle":
             raise ParamError("unknown table; the file holds one [vehicle] table", field_name=key, path=path)

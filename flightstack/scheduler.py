@@ -50,14 +50,20 @@ class DeadlineScheduler:
         self.k = 0
         self.stats = TimingStats()
 
-    def wait(self) -> float:
-        """Block until the next tick's deadline; return how late it started [s] (>= 0)."""
+    def wait(self, idle=None) -> float:
+        """Block until the next tick's deadline; return how late it started [s] (>= 0).
+
+        ``idle(until)``, when given, is called instead of sleeping: it may do work (read a
+        socket) but must return by the monotonic time ``until``."""
         now = self._clock()
         if self._start is None:
             self._start = now
         deadline = self._start + self.k * self.period_s
         if deadline - now > self.spin_s:
-            self._sleep(deadline - now - self.spin_s)
+            if idle is None:
+                self._sleep(deadline - now - self.spin_s)
+            else:
+                idle(deadline - self.spin_s)
         while self._clock() < deadline:
             pass
         late = self._clock() - deadline

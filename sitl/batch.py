@@ -103,7 +103,7 @@ def run_closed_loop(
     (encoded and decoded, no sockets), as the two-process stack does."""
     model = params if params is not None else VehicleParams()
     ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
-    pipeline = ControlPipeline(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
+    pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
     start = trajectory.sample(0.0)
     world = World(model, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
                   noise=noise, seed=seed)
@@ -111,7 +111,7 @@ def run_closed_loop(
     link = WireCodec(model.omega_max_rad_s, world.noise) if through_link else None
 
     period_us = pipeline.period_usec
-    n = int(math.ceil((trajectory.duration + settle_s) * 1e6 / period_us)) + 1
+    n = math.ceil((trajectory.duration + settle_s) * 1e6 / period_us) + 1
     t = np.zeros(n)
     pos, ref, rotor, rcmd = (np.full((n, k), np.nan) for k in (3, 3, 4, 4))
     tilt, sat, step_us = np.zeros(n), np.zeros(n, bool), np.zeros(n)

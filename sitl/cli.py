@@ -7,7 +7,10 @@
              [--rate HZ] [--seed N] [--config FILE] [--json] [--plot FILE.png]
     sitl serve [--port 4560] [--scenario NAME | --mission FILE | --start X,Y,Z] [--realtime] [--rate HZ] [--seed N]
                [--noise on|off] [--mass-scale S] [--inertia-scale S] [--timeout S] [--on-timeout stop|wait]
-               [--duration S] [--log FILE.csv] [--config FILE]
+               [--duration S] [--log FILE.csv] [--config FILE] [--airborne] [--link-latency MS]
+               [--link-jitter MS] [--link-drop P] [--timing-log FILE.csv] [--json]
+    sitl timing [--scenario NAME | --mission FILE] [--controller NAME] [--rate HZ] [--duration S] [--vehicle-clock C]
+                [--link-latency MS] [--link-jitter MS] [--link-drop P] [--seed N] [--json] [--plot FILE.png]
     sitl demo [--scenario spiral] [--controller NAME] [--json]
 
 Exit status: 0 done (``run``: control kept), 1 control lost or the plan refused, 2 bad input.
@@ -19,13 +22,14 @@ import argparse
 import json
 import sys
 
-from flightstack.params import ParamError, VehicleParams, load_vehicle_params
+from flightstack.config import vehicle_params
+from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
 
 
 def _openloop(args: argparse.Namespace) -> int:
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        params = vehicle_params(args.config)
     except ParamError as exc:
         print(f"sitl openloop: {exc}", file=sys.stderr)
         return 2
@@ -80,7 +84,7 @@ def _run(args: argparse.Namespace) -> int:
         if not getattr(args, name) > 0:
             return fail(f"--{name.replace('_', '-')} must be positive")
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        params = vehicle_params(args.config)
         req = flight_request(args.scenario, args.planner, args.time, args.speed)
         planner = req.planner
         planned = plan(planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
@@ -114,8 +118,8 @@ def _run(args: argparse.Namespace) -> int:
               f"inertia x{args.inertia_scale:g}")
         rows = [
             ("completed", "yes" if summary["completed"] else f"NO: {summary['reason']}"),
-            ("position RMSE", f"{summary['rmse_m'] * 100:.2f} cm (x {summary['rmse_axis_m'][0] * 100:.2f}, "
-                              f"y {summary['rmse_axis_m'][1] * 100:.2f}, z {summary['rmse_axis_m'][2] * 100:.2f})"),
+            ("position RMSE", (f"{summary['rmse_m'] * 100:.2f} cm (x {summary['rmse_axis_m'][0] * 100:.2f}, "
+                              f"y {summary['rmse_axis_m'][1] * 100:.2f}, z {summary['rmse_axis_m'][2] * 100:.2f})")),
             ("max error", f"{summary['max_error_m'] * 100:.2f} cm"),
             ("final error", f"{summary['final_error_m'] * 100:.2f} cm"),
             ("rotor saturation", f"{summary['saturation_fraction'] * 100:.1f} % of ticks"),
@@ -140,11 +144,12 @@ def _serve(args: argparse.Namespace) -> int:
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
     from flightstack.trajectory.yaw import initial_yaw
+    from sitl.impairment import LinkImpairment
     from sitl.server import SitlServer
     from sitl.world import World
 
     try:
-        params = load_vehicle_params(args.config) if args.config else VehicleParams()
+        params = vehicle_params(args.config)
         yaw = 0.0
         if args.start:
             start = np.array([float(v) for v in args.start.split(",")])
@@ -156,10 +161,12 @@ def _serve(args: argparse.Namespace) -> int:
         if not (args.rate > 0 and args.timeout > 0 and args.mass_scale > 0 and args.inertia_scale > 0):
             raise ValueError("--rate, --timeout, --mass-scale and --inertia-scale must be positive")
         world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
-                      noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed)
+                      noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed,
+                      airborne=args.airborne)
+        impairment = LinkImpairment(args.link_latency * 1e-3, args.link_jitter * 1e-3, args.link_drop, args.seed)
         server = SitlServer(world, port=args.port, rate_hz=args.rate, timeout_s=args.timeout,
                             on_timeout=args.on_timeout, duration_s=args.duration, log_path=args.log,
-                            realtime=args.realtime)
+                            realtime=args.realtime, impairment=impairment, timing_log_path=args.timing_log)
     except (ParamError, WaypointFileError, ValueError, OSError) as exc:
         print(f"sitl serve: {exc}", file=sys.stderr)
         return 2
@@ -185,39 +192,31 @@ def _serve(args: argparse.Namespace) -> int:
         t = stats.timing
         print(f"sitl serve: real time: period error p50 {t['period_error_us_p50']:.0f} us, p99 "
               f"{t['period_error_us_p99']:.0f} us, max {t['period_error_us_max']:.0f} us; overruns {t['overruns']}; "
-              f"missed answers {stats.missed}; compute p50 {t['compute_us_p50']:.0f} us", file=sys.stderr)
+              f"missed answers {stats.missed}; compute p50 {t['compute_us_p50']:.0f} us; answer latency p50 "
+              f"{t['latency_us_p50']:.0f} us, p99 {t['latency_us_p99']:.0f} us", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"reason": stats.reason, "ticks": stats.ticks, "late": stats.late,
+                          "duplicates": stats.duplicates, "bad_commands": stats.bad_commands,
+                          "timeouts": stats.timeouts, "missed": stats.missed, "wall_s": stats.wall_s,
+                          "timing": stats.timing}, indent=2))
     return 0 if stats.reason in ("the vehicle finished", "duration reached") else 1
 
 
 def lockstep_flight(scenario: str, controller: str, extra: list[str] | None = None,
-                    timeout_s: float = 600.0) -> tuple[dict, str]:
-    """Fly ``scenario`` with ``sitl serve`` and ``flightstack run`` as two processes on a free loopback port.
+                    timeout_s: float = 600.0, airborne: bool = False) -> tuple[dict, str]:
+    """Fly ``scenario`` from the ground (or ``airborne``, from a hover at its first waypoint)
+    with ``sitl serve`` and ``flightstack run`` in lockstep.
 
-    Returns (the vehicle's JSON summary, the sitl's last line). Both processes are bounded by
-    ``timeout_s`` and always stopped."""
-    import socket
-    import subprocess
+    Returns (the vehicle's JSON summary, the sitl's last line)."""
+    from sitl.processes import fly_both
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), "--scenario", scenario],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    vehicle = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "run", "--scenario", scenario,
-                                "--controller", controller, "--autostart", "--sitl", f"127.0.0.1:{port}", "--json",
-                                *(extra or [])], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        out, err = vehicle.communicate(timeout=timeout_s)
-        _, sitl_err = sitl.communicate(timeout=30)
-    finally:
-        for proc in (vehicle, sitl):
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
-    if vehicle.returncode not in (0, 3) or not out.strip():
-        raise RuntimeError(f"the vehicle failed: {err.strip()}")
-    lines = [ln for ln in sitl_err.strip().splitlines() if ln]
-    return json.loads(out), lines[-1] if lines else ""
+    start = ["--airborne"] if airborne else []
+    done = fly_both(["--scenario", scenario, *start], ["--scenario", scenario, "--controller", controller,
+                                                       "--autostart", "--json", *start, *(extra or [])], timeout_s)
+    if done.vehicle_code not in (0, 3) or not done.vehicle_out.strip():
+        raise RuntimeError(f"the vehicle failed: {done.vehicle_err.strip()}")
+    lines = [ln for ln in done.sitl_err.strip().splitlines() if ln]
+    return json.loads(done.vehicle_out), lines[-1] if lines else ""
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -231,6 +230,8 @@ def _demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
+        for event in summary["events"]:
+            print(f"  t = {event['time_s']:7.3f} s  {event['event']}")
         print(f"  {summary['reason']}: {summary['flown_s']:.2f} s flown in {summary['wall_s']:.2f} s "
               f"({summary['flown_s'] / summary['wall_s']:.1f}x real time), {summary['ticks']} ticks")
         print(f"  RMSE of the measured position against the reference: {summary['rmse_m'] * 100:.2f} cm")
@@ -238,6 +239,44 @@ def _demo(args: argparse.Namespace) -> int:
               f"{summary['compute_us_p99']:.0f} us p99")
         print(f"  {sitl_line}")
     return summary["status"]
+
+
+def _timing(args: argparse.Namespace) -> int:
+    from sitl.timing import measure, plot_report, print_report
+
+    problems = [f"--{name} must be positive" for name in ("rate", "duration") if not getattr(args, name) > 0]
+    if not (args.link_latency >= 0 and args.link_jitter >= 0 and 0 <= args.link_drop < 1):
+        problems.append("--link-latency and --link-jitter must be >= 0 and --link-drop in [0, 1)")
+    if problems:
+        print(f"sitl timing: {'; '.join(problems)}", file=sys.stderr)
+        return 2
+
+    def progress(elapsed_s: float) -> None:
+        if not args.json:
+            print(f"\rsitl timing: {elapsed_s:4.0f} s elapsed; the flight lasts {args.duration:g} s in real time",
+                  end="", file=sys.stderr, flush=True)
+
+    try:
+        report = measure(args.mission or args.scenario, args.controller, args.rate, args.duration, args.link_latency,
+                         args.link_jitter, args.link_drop, args.seed, args.vehicle_clock, progress=progress)
+    except (RuntimeError, OSError, ValueError) as exc:
+        print(f"\nsitl timing: {exc}", file=sys.stderr)
+        return 1
+    if not args.json:
+        print(file=sys.stderr)
+    if args.plot:
+        try:
+            plot_report(report, args.plot)
+        except (OSError, ValueError) as exc:
+            print(f"sitl timing: cannot write the plot {args.plot}: {exc}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps(report.summary(), indent=2))
+    else:
+        print_report(report)
+        if args.plot:
+            print(f"  figure: {args.plot}")
+    return 0 if report.vehicle["status"] == 0 else 1
 
 
 def _plant_arguments(p: argparse.ArgumentParser) -> None:
@@ -248,6 +287,15 @@ def _plant_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
     p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
     p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (the model; the plant is scaled)")
+
+
+def _link_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--link-latency", type=float, default=0.0, metavar="MS",
+                   help="real time: delay every datagram, each way, by this much [ms]")
+    p.add_argument("--link-jitter", type=float, default=0.0, metavar="MS",
+                   help="real time: and by a uniform random 0..MS on top [ms]")
+    p.add_argument("--link-drop", type=float, default=0.0, metavar="P",
+                   help="real time: lose each datagram with this probability")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -285,16 +333,39 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="the plant process: truth plant and sensors behind MAVLink HIL on UDP (lockstep)")
     p.add_argument("--port", type=int, default=4560, help="UDP port on 127.0.0.1 (default 4560)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--scenario", default="spiral", help="start at this scenario's first waypoint (default spiral)")
-    where.add_argument("--mission", metavar="FILE", help="start at this waypoint file's first waypoint")
-    where.add_argument("--start", metavar="X,Y,Z", help="start position [m] ENU")
+    where.add_argument("--scenario", default="spiral",
+                       help="start below (or with --airborne at) this scenario's first waypoint (default spiral)")
+    where.add_argument("--mission", metavar="FILE", help="start below (or at) this waypoint file's first waypoint")
+    where.add_argument("--start", metavar="X,Y,Z", help="start position [m] ENU (on the ground: Z is not used)")
+    p.add_argument("--airborne", action="store_true",
+                   help="start hovering at the start point, rotors at hover speed (default: resting on the ground "
+                        "below it, rotors stopped)")
     _plant_arguments(p)
     p.add_argument("--timeout", type=float, default=2.0, metavar="S", help="wait for an answer this long (2 s)")
     p.add_argument("--on-timeout", choices=("stop", "wait"), default="stop", help="after a timeout (default stop)")
     p.add_argument("--duration", type=float, metavar="S", help="stop after this much simulated time")
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock instead of in lockstep")
     p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
+    _link_arguments(p)
+    p.add_argument("--timing-log", metavar="FILE.csv",
+                   help="real time: per tick the period error, compute time and answer latency [us]")
+    p.add_argument("--json", action="store_true", help="print the statistics as one JSON object on stdout")
     p.set_defaults(func=_serve)
+
+    p = sub.add_parser("timing", help="fly in real time through both processes and report the loop's timing")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scenario", default="spiral", help="spiral or linear63 (default spiral)")
+    where.add_argument("--mission", metavar="FILE", help="a QGC WPL 110 waypoint file")
+    p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
+    p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="loop rate of both (default 250)")
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="flight time [s] (default 20)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="noise and link seed (default 0)")
+    p.add_argument("--vehicle-clock", choices=("own", "sensors"), default="own",
+                   help="the vehicle ticks on its own monotonic clock (default) or on each sample's arrival")
+    _link_arguments(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="FILE.png", help="histograms of the period error and the latency")
+    p.set_defaults(func=_timing)
 
     p = sub.add_parser("demo", help="fly a scenario through both processes in lockstep and print the summary")
     p.add_argument("--scenario", default="spiral", help="spiral or linear63 (default spiral)")

@@ -67,13 +67,13 @@ def fly_open_loop(
     """Start the plant on ``trajectory`` at t = 0 and feed it the flatness rotor speeds."""
     if not (rate_hz > 0 and duration_s > 0):
         raise ValueError("rate_hz and duration_s must be positive")
-    period_us = int(round(1e6 / rate_hz))
+    period_us = round(1e6 / rate_hz)
     lead = params.rotor_time_constant_hover_s if lead_s is None else lead_s
     fm = flatness if flatness is not None else FlatnessMap(params)
     plant = Plant(params)
     r0 = fm.reference(trajectory.sample(0.0))
     plant.reset(r0.sample.pos, r0.sample.vel, quat_from_euler(r0.euler), r0.body_rate, r0.rotor_speed)
-    n = int(round(duration_s * 1e6 / period_us))
+    n = round(duration_s * 1e6 / period_us)
     t = np.empty(n + 1)
     pos = np.empty((n + 1, 3))
     ref = np.empty((n + 1, 3))

@@ -5,10 +5,10 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from sitl.batch import RunResult  # noqa: E402
-from sitl.openloop import OpenLoopResult  # noqa: E402
+from sitl.batch import RunResult
+from sitl.openloop import OpenLoopResult
 
 
 def _path_axes(fig, where: tuple, ref_pos, pos, label: str):

@@ -16,9 +16,15 @@ Protocol (DESIGN, "The sitl boundary"; messages in ``flightstack/link/hil.py``):
    cleanly; so does SIGINT/SIGTERM (handled by the caller) and the ``duration_s`` limit.
 
 **Real time** (``realtime=True``): the same messages on the wall clock. Tick k starts at
-its absolute deadline (``flightstack/scheduler.py``); the answer to sample k must have
-arrived by tick k + 1's deadline to take effect then, otherwise the previous command is
-held and the tick counts as missed (the answer, if it comes, is late and ignored). When
+its absolute deadline (``flightstack/scheduler.py``); between ticks the sitl receives,
+and stamps each answer's arrival (the latency of sample k is the time from sending it to
+the arrival of its answer). At each tick the newest answer received so far takes effect,
+as an actuator would take it: on time, the answer to sample k arrives before tick k + 1;
+a tick at which it has not arrived counts as missed, and the previous command is held
+until a newer one arrives (a late answer still takes effect at the next tick if nothing
+newer came; an answer older than the one held is ignored; both count as late). The
+link can be impaired (``impairment``: latency, jitter, drops each way,
+``sitl/impairment.py``). When
 the vehicle is silent for ``timeout_s`` the sitl reports it once and holds the last
 command (real time does not stop for it); the run ends at ``duration_s``, on POWEROFF or
 on a signal. The period error and the compute time per tick are reported at the end.
@@ -31,6 +37,7 @@ file with a header line.
 
 from __future__ import annotations
 
+import select
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,6 +48,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.link.hil import new_link, odometry_covariances, rotor_command, sensor_messages
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.scheduler import DeadlineScheduler
+from sitl.impairment import DelayLine, LinkImpairment
 
 LOG_COLUMNS = ("time_usec,x,y,z,vx,vy,vz,qw,qx,qy,qz,p,q,r,w1,w2,w3,w4,cmd1,cmd2,cmd3,cmd4")
 
@@ -62,7 +70,8 @@ class ServeStats:
 class SitlServer:
     def __init__(self, world, *, port: int = 4560, rate_hz: float = 250.0, timeout_s: float = 2.0,
                  on_timeout: str = "stop", duration_s: float | None = None, log_path: str | None = None,
-                 connect_timeout_s: float = 30.0, realtime: bool = False):
+                 connect_timeout_s: float = 30.0, realtime: bool = False, impairment: LinkImpairment | None = None,
+                 timing_log_path: str | None = None):
         if on_timeout not in ("stop", "wait"):
             raise ValueError(f"on_timeout must be 'stop' or 'wait', got {on_timeout!r}")
         self.world = world
@@ -80,6 +89,12 @@ class SitlServer:
         self.vehicle: tuple[str, int] | None = None
         self.stats = ServeStats()
         self._last_answered = -1
+        self.impairment = impairment if impairment is not None else LinkImpairment()
+        if self.impairment.active and not realtime:
+            raise ValueError("link latency, jitter and drops need real time (--realtime): lockstep waits for answers")
+        self.timing_log_path = timing_log_path
+        self.latency_us: dict[int, float] = {}
+        """real time: sample time_usec -> time from sending it to the arrival of its answer [us]"""
 
     def close(self) -> None:
         self.endpoint.close()
@@ -150,51 +165,102 @@ class SitlServer:
                 self.stats.reason = "the vehicle stopped answering"
                 return None
 
-    def _drain(self, t_usec: int):
-        """Real time: read what has arrived without waiting; the answer to ``t_usec`` if among it.
-
-        Returns (rotor commands or None, the vehicle said POWEROFF)."""
-        answer = None
-        for msg in self.endpoint.waiting(self.mav):
+    def _deliver(self, data: bytes, arrival: float) -> None:
+        """Real time: an answer datagram delivered at ``arrival`` (monotonic [s])."""
+        self._last_heard = arrival
+        for msg in self.mav.parse_buffer(data) or []:
             kind = msg.get_type()
-            self._last_heard = time.monotonic()
             if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
-                return answer, True
+                self._finished = True
             if kind != "HIL_ACTUATOR_CONTROLS":
                 continue
-            if msg.time_usec != t_usec:
-                self.stats.late += 1
+            sent = self._sent_at.get(msg.time_usec)
+            if sent is not None and msg.time_usec not in self.latency_us:
+                self.latency_us[msg.time_usec] = (arrival - sent) * 1e6
+            if msg.time_usec <= self._newest_usec:
+                self.stats.late += 1  # older than a command already taken: an actuator keeps the newest
                 continue
-            answer = self._rotors(msg)
-        return answer, False
+            if msg.time_usec != self._awaiting:
+                self.stats.late += 1  # late for its own tick, but the newest yet: it takes effect at the next one
+            self._newest_usec, self._answer = msg.time_usec, self._rotors(msg)
+
+    def _idle(self, until: float) -> None:
+        """Real time, between ticks: receive (and deliver through the impaired link) until ``until``."""
+        while True:
+            now = time.monotonic()
+            for _, data in self._down.due(now):
+                self.sock.sendto(data, self.vehicle)
+            for t, data in self._up.due(now):
+                self._deliver(data, t)
+            if now >= until:
+                return
+            ready, _, _ = select.select([self.sock], [], [], max(min(until, self._down.next_due,
+                                                                    self._up.next_due) - now, 0.0))
+            if not ready:
+                continue
+            arrived = time.monotonic()
+            for data in self.endpoint.datagrams():
+                if self.impairment.active:
+                    self._up.push(data, arrived)
+                else:
+                    self._deliver(data, arrived)
 
     def _serve_realtime(self) -> None:
         w, sched = self.world, DeadlineScheduler(self.rate_hz)
-        self._last_heard, silent, previous = time.monotonic(), False, None
+        self._last_heard, silent = time.monotonic(), False
+        self._down, self._up = DelayLine(self.impairment), DelayLine(self.impairment)
+        self._sent_at: dict[int, float] = {}
+        self._awaiting, self._answer, self._finished, self._newest_usec = None, None, False, -1
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
-            sched.wait()
+            sched.wait(self._idle)
             c0 = time.perf_counter()
-            answer, finished = (None, False) if previous is None else self._drain(previous)
-            if finished:
+            if self._finished:
                 self.stats.reason = "the vehicle finished"
                 break
-            if previous is not None and answer is None:
-                self.stats.missed += 1
+            if self._awaiting is not None and self._newest_usec != self._awaiting:
+                self.stats.missed += 1  # the previous sample's answer is not here (yet)
+            if self._answer is not None:
+                w.held = self._answer  # the newest answer takes effect now
             if time.monotonic() - self._last_heard > self.timeout_s and not silent:
                 self.stats.timeouts += 1
                 self._say(f"no answer from the vehicle for {self.timeout_s:g} s: holding the last command")
             silent = time.monotonic() - self._last_heard > self.timeout_s
-            if answer is not None:
-                w.held = answer  # the answer to the previous sample takes effect now
-            sample = self._send_sample()
+            sample = self.world.sample()
+            hil, odo = sensor_messages(sample, self.covariances)
+            self._sent_at[sample.time_usec] = time.monotonic()
+            data = hil.pack(self.mav) + odo.pack(self.mav)
+            if self.impairment.active:
+                self._down.push(data, self._sent_at[sample.time_usec])
+                for _, due in self._down.due(time.monotonic()):
+                    self.sock.sendto(due, self.vehicle)
+            else:
+                self.sock.sendto(data, self.vehicle)
+            self._awaiting, self._answer = sample.time_usec, None
             self._log_row()
             w.advance(self.period_usec, w.held)
-            previous = sample.time_usec
             self.stats.ticks += 1
             sched.record_compute(time.perf_counter() - c0)
         else:
             self.stats.reason = "duration reached"
         self.stats.timing = sched.stats.summary()
+        self.stats.timing.update(self._latency_summary(), dropped_down=self._down.dropped, dropped_up=self._up.dropped)
+        self._write_timing_log(sched.stats)
+
+    def _latency_summary(self) -> dict:
+        lat = np.array(list(self.latency_us.values())) if self.latency_us else np.array([np.nan])
+        return {"latency_us_p50": float(np.percentile(lat, 50)), "latency_us_p99": float(np.percentile(lat, 99)),
+                "latency_us_max": float(np.max(lat)), "answered": len(self.latency_us)}
+
+    def _write_timing_log(self, stats) -> None:
+        """One row per tick: sample time_usec, period error [us], compute [us], latency of its answer [us]."""
+        if not self.timing_log_path:
+            return
+        with open(self.timing_log_path, "w") as fh:
+            fh.write("time_usec,period_error_us,compute_us,latency_us\n")
+            for k, (err, comp) in enumerate(zip(stats.period_error_us, stats.compute_us, strict=False)):
+                t_usec = k * self.period_usec
+                lat = self.latency_us.get(t_usec, float("nan"))
+                fh.write(f"{t_usec},{err:.1f},{comp:.1f},{lat:.1f}\n")
 
     def _log_row(self) -> None:
         if self.endpoint.log:

@@ -2,8 +2,9 @@
 
 One seeded generator feeds the plant and the sensors, in the same order in both, so a
 seed gives the same flight in process and across the MAVLink link. The vehicle starts at
-rest at ``start_pos``, level with yaw ``start_yaw``, its rotors at the true hover speed;
-until the first command arrives the rotors hold that speed.
+rest at ``start_pos``, level with yaw ``start_yaw``: ``airborne`` (the thesis's runs) with
+its rotors at the true hover speed, held until the first command arrives; otherwise
+resting on the ground (z = 0, below ``start_pos``) with its rotors stopped.
 
 Timing (one sample of computation delay, zero-order hold): at t_k the sensors give the
 sample m_k; the vehicle's answer to it takes effect at t_{k+1}. ``advance(answer)`` runs
@@ -25,16 +26,19 @@ from sitl.sensors import SensorModel
 
 class World:
     def __init__(self, params: VehicleParams, start_pos, start_yaw: float = 0.0, *, mass_scale: float = 1.0,
-                 inertia_scale: float = 1.0, noise: SensorNoise | None = None, seed: int = 0):
+                 inertia_scale: float = 1.0, noise: SensorNoise | None = None, seed: int = 0,
+                 airborne: bool = True):
         self.truth = params.scaled(mass=mass_scale, inertia=inertia_scale)
         rng = np.random.default_rng(seed)
         self.plant = Plant(self.truth, rng=rng)
         self.noise = noise if noise is not None else SensorNoise()
         self.sensors = SensorModel(self.noise, rng)
-        hover = self.truth.omega_hover_rad_s
-        self.plant.reset(pos=np.asarray(start_pos, float), quat=quat_from_euler(np.array([0.0, 0.0, start_yaw])),
-                         rotor_speed=[hover] * 4)
-        self.held = np.full(4, hover)
+        rotors = self.truth.omega_hover_rad_s if airborne else 0.0
+        pos = np.array(start_pos, float)
+        if not airborne:
+            pos[2] = 0.0
+        self.plant.reset(pos=pos, quat=quat_from_euler(np.array([0.0, 0.0, start_yaw])), rotor_speed=[rotors] * 4)
+        self.held = np.full(4, rotors)
         """rotor speed commands [rad/s] the actuators hold now"""
 
     def sample(self) -> SensorData:

@@ -11,7 +11,7 @@ TIMEOUT_S = 120
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=TIMEOUT_S)
+    return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
 
 
 def test_sitl_openloop_json_and_plot(tmp_path):
@@ -41,7 +41,7 @@ def test_flightstack_params_module_entry():
 def test_console_scripts_are_installed(command):
     exe = shutil.which(command) or shutil.which(command, path=str(__import__("pathlib").Path(sys.executable).parent))
     assert exe, f"{command} is not installed (pip install -e '.[test]')"
-    proc = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=TIMEOUT_S)
+    proc = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=TIMEOUT_S, check=False)
     assert proc.returncode == 0 and "usage" in proc.stdout
 
 
@@ -135,4 +135,5 @@ def test_sitl_demo_flies_through_both_processes():
     proc = run("sitl.cli", "demo", "--scenario", "linear63", "--json")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert out["reason"] == "mission complete" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
+    assert out["reason"] == "landed and disarmed" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
+    assert [e["event"].split(":")[0] for e in out["events"]][-1] == "touchdown"

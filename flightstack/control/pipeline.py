@@ -16,7 +16,9 @@ up. After the trajectory's end the reference is the hover at its last point.
 
 from __future__ import annotations
 
+import time
 from dataclasses import fields
+from typing import Protocol
 
 import numpy as np
 
@@ -57,19 +59,42 @@ class ReferenceTable:
         return self._rows[min(max(k, 0), len(self._rows) - 1)]
 
 
-class ControlPipeline:
-    """A controller, its reference and the mixer, ticking at the controller's rate."""
+class ReferenceSource(Protocol):
+    def at(self, time_s: float) -> Reference:
+        """The reference for time ``time_s`` [s]."""
+        ...
 
-    def __init__(self, controller: Controller, trajectory: Trajectory, delay_compensation: bool = True,
-                 tail_s: float = 0.0, mixer: Mixer | None = None):
+
+class ControlPipeline:
+    """A controller, its reference and the mixer, ticking at the controller's rate.
+
+    ``references`` is anything with ``at(time_s)``: a ``ReferenceTable`` of one trajectory
+    (``following``), or the flight executive, whose phases change during a flight. It may
+    be replaced between ticks; ``table(trajectory)`` makes the references of a trajectory
+    with this pipeline's flatness map and rate."""
+
+    def __init__(self, controller: Controller, references: ReferenceSource | None = None, *,
+                 delay_compensation: bool = True, mixer: Mixer | None = None):
         self.controller = controller
         self.mixer = mixer if mixer is not None else Mixer(controller.params)
-        self.references = ReferenceTable(trajectory, FlatnessMap(controller.params, self.mixer),
-                                         controller.rate_hz, tail_s)
+        self.flatness = FlatnessMap(controller.params, self.mixer)
+        self.references = references
         self.delay_compensation = bool(delay_compensation)
         self.period_usec = round(1e6 / controller.rate_hz)
         p = controller.params
         self.applied: Wrench = (p.weight_n, np.zeros(3))  # what the actuators hold now
+        self.stage_times: StageTimes | None = None
+
+    @classmethod
+    def following(cls, controller: Controller, trajectory: Trajectory, *, delay_compensation: bool = True,
+                  tail_s: float = 0.0, mixer: Mixer | None = None) -> ControlPipeline:
+        """A pipeline that follows one trajectory (and hovers ``tail_s`` at its end)."""
+        pipeline = cls(controller, delay_compensation=delay_compensation, mixer=mixer)
+        pipeline.references = pipeline.table(trajectory, tail_s)
+        return pipeline
+
+    def table(self, trajectory: Trajectory, tail_s: float = 0.0) -> ReferenceTable:
+        return ReferenceTable(trajectory, self.flatness, self.controller.rate_hz, tail_s)
 
     def reset(self, state: State, wrench: Wrench | None = None) -> None:
         self.controller.reset(state)
@@ -77,14 +102,43 @@ class ControlPipeline:
             self.applied = wrench
 
     def tick(self, measurement: SensorData) -> Command:
-        """The command to apply one period after ``measurement`` was taken."""
-        c = self.controller
+        """The command to apply one period after ``measurement`` was taken.
+
+        With ``stage_times`` set (a StageTimes), the wall time of each stage is recorded."""
+        c, clock = self.controller, self.stage_times
+        t0 = time.perf_counter_ns() if clock else 0
         state = c.estimate(measurement)
+        t1 = time.perf_counter_ns() if clock else 0
         if self.delay_compensation:
             state = c.predict(state, self.applied, c.period_s)
+        t2 = time.perf_counter_ns() if clock else 0
         apply_usec = measurement.time_usec + self.period_usec
-        thrust, torque = c.control(state, self.references.at(apply_usec * 1e-6))
+        reference = self.references.at(apply_usec * 1e-6)
+        t3 = time.perf_counter_ns() if clock else 0
+        thrust, torque = c.control(state, reference)
+        t4 = time.perf_counter_ns() if clock else 0
         out = self.mixer.allocate(thrust, torque)
         self.applied = (out.thrust, out.torque)
         c.applied(apply_usec, self.applied)
+        if clock:
+            clock.add(estimate=t1 - t0, predict=t2 - t1, reference=t3 - t2, control=t4 - t3,
+                      mixer=time.perf_counter_ns() - t4)
         return Command(apply_usec, out.thrust, out.torque, out.rotor_speed, out.saturated)
+
+
+class StageTimes:
+    """Wall time per stage of each tick [ns], for ``sitl timing`` and the benchmarks."""
+
+    STAGES = ("estimate", "predict", "reference", "control", "mixer", "link")
+
+    def __init__(self):
+        self.ns: dict[str, list[int]] = {name: [] for name in self.STAGES}
+
+    def add(self, **stage_ns: int) -> None:
+        for name, ns in stage_ns.items():
+            self.ns[name].append(ns)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """p50 / p99 / max [us] of each stage that was timed."""
+        return {name: {"p50": float(np.percentile(v, 50)) / 1e3, "p99": float(np.percentile(v, 99)) / 1e3,
+                       "max": float(np.max(v)) / 1e3} for name, v in self.ns.items() if v}

@@ -30,7 +30,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import SensorData
-from flightstack.model.attitude import rotation_from_quat
+from flightstack.model.attitude import rotate_by_quat
 from flightstack.model.frames import (
     enu_to_ned,
     flu_to_frd,
@@ -77,8 +77,7 @@ def sensor_messages(sample: SensorData, covariances: tuple[list[float], list[flo
     hil = mavlink.MAVLink_hil_sensor_message(
         sample.time_usec, *accel, *gyro, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, HIL_SENSOR_UPDATED_FIELDS)
     q_ned_frd = quat_enu_flu_to_ned_frd(np.asarray(sample.quat, float))
-    R_ned_frd = rotation_from_quat(q_ned_frd)
-    v_frd = R_ned_frd.T @ enu_to_ned(np.asarray(sample.vel, float))
+    v_frd = rotate_by_quat(q_ned_frd, enu_to_ned(np.asarray(sample.vel, float)), inverse=True)
     pos = enu_to_ned(np.asarray(sample.pos, float))
     rate = flu_to_frd(np.asarray(sample.body_rate, float))
     pose_cov, vel_cov = covariances
@@ -98,7 +97,7 @@ def sensor_data(hil, odometry) -> SensorData:
         raise ValueError(f"ODOMETRY frames {odometry.frame_id}/{odometry.child_frame_id}: expected LOCAL_NED/BODY_FRD")
     q_ned_frd = np.array(odometry.q, dtype=float)
     q_ned_frd /= np.linalg.norm(q_ned_frd)  # float32 on the wire
-    v_ned = rotation_from_quat(q_ned_frd) @ np.array([odometry.vx, odometry.vy, odometry.vz])
+    v_ned = rotate_by_quat(q_ned_frd, (odometry.vx, odometry.vy, odometry.vz))
     return SensorData(
         time_usec=int(hil.time_usec),
         gyro=frd_to_flu(np.array([hil.xgyro, hil.ygyro, hil.zgyro])),

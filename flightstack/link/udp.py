@@ -17,8 +17,8 @@ class LoopbackEndpoint:
         if self.log:
             self.log.write(columns + "\n")
 
-    def waiting(self, mav) -> list:
-        """Every MAVLink message that has arrived, read without waiting, in order."""
+    def datagrams(self) -> list[bytes]:
+        """Every datagram that has arrived, read without waiting, in order."""
         out = []
         self.sock.setblocking(False)
         try:
@@ -27,9 +27,13 @@ class LoopbackEndpoint:
                     data, _ = self.sock.recvfrom(65536)
                 except BlockingIOError:
                     return out
-                out.extend(mav.parse_buffer(data) or [])
+                out.append(data)
         finally:
             self.sock.setblocking(True)
+
+    def waiting(self, mav) -> list:
+        """Every MAVLink message that has arrived, read without waiting, in order."""
+        return [msg for data in self.datagrams() for msg in (mav.parse_buffer(data) or [])]
 
     def write_row(self, row: str) -> None:
         if self.log:

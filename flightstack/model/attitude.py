@@ -123,8 +123,11 @@ def thesis_rate_matrix_dot(phi, theta, phi_dot, theta_dot) -> np.ndarray:
 
 
 def body_rate_from_euler_rate(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
-    """Omega = W(theta, psi) eta_dot [rad/s], body FLU."""
-    return euler_rate_matrix(euler[1], euler[2]) @ euler_rate
+    """Omega = W(theta, psi) eta_dot [rad/s], body FLU, one sample (``euler_rate_matrix`` written out)."""
+    theta, psi = float(euler[1]), float(euler[2])
+    dphi, dtheta, dpsi = (float(v) for v in euler_rate)
+    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    return np.array([cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi])
 
 
 def euler_rate_from_body_rate(euler: np.ndarray, body_rate: np.ndarray) -> np.ndarray:
@@ -169,6 +172,20 @@ def rotation_from_quat(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def rotate_by_quat(q, v, inverse: bool = False) -> np.ndarray:
+    """R(q) @ v for a unit quaternion q (w, x, y, z) and a 3-vector v (R(q).T @ v with ``inverse``).
+
+    v' = v + 2 w (u x v) + 2 u x (u x v) with u = (x, y, z) (u negated for the inverse): the
+    same as ``rotation_from_quat(q) @ v`` for a unit q, in scalar arithmetic (the per-tick
+    message conversions use it)."""
+    w, x, y, z = (float(c) for c in q)
+    if inverse:
+        x, y, z = -x, -y, -z
+    vx, vy, vz = (float(c) for c in v)
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.array([vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx])
 
 
 def quat_from_rotation(R: np.ndarray) -> np.ndarray:

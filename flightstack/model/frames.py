@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from flightstack.model.attitude import quat_from_rotation, rot_x, rot_y, rot_z, rotation_from_quat
+from flightstack.model.attitude import rot_x, rot_y, rot_z
 
 T_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """v_ned = T_NED_ENU @ v_enu (its own inverse)."""
@@ -25,16 +25,20 @@ T_FRD_FLU = np.diag([1.0, -1.0, -1.0])
 """v_frd = T_FRD_FLU @ v_flu (its own inverse)."""
 
 
+_SWAP_XY = [1, 0, 2]
+_FLIP_Z = np.array([1.0, 1.0, -1.0])
+_FLIP_YZ = np.array([1.0, -1.0, -1.0])
+_HALF_SQRT2 = math.sqrt(0.5)
+
+
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
     """World vector ENU -> NED; works on (3,) or (N, 3)."""
-    v = np.asarray(v, dtype=float)
-    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+    return np.asarray(v, dtype=float)[..., _SWAP_XY] * _FLIP_Z
 
 
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """Body vector FLU -> FRD; works on (3,) or (N, 3)."""
-    v = np.asarray(v, dtype=float)
-    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
+    return np.asarray(v, dtype=float) * _FLIP_YZ
 
 
 def rotation_enu_flu_to_ned_frd(R_enu_flu: np.ndarray) -> np.ndarray:
@@ -51,12 +55,20 @@ rotation_ned_frd_to_enu_flu = rotation_enu_flu_to_ned_frd
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
-    """Quaternion (w, x, y, z) of body FLU -> world ENU, as body FRD -> world NED (w >= 0)."""
-    return quat_from_rotation(rotation_enu_flu_to_ned_frd(rotation_from_quat(q_enu_flu)))
+    """Quaternion (w, x, y, z) of body FLU -> world ENU, as body FRD -> world NED (unit, w >= 0).
+
+    Both T are half turns: T_NED_ENU about (1, 1, 0)/sqrt 2, q_a = (0, s, s, 0), and
+    T_FLU_FRD about x, q_b = (0, 1, 0, 0), with s = 1/sqrt 2. Multiplied out,
+    q_a (w, x, y, z) q_b = -s (w + z, x + y, x - y, w - z): a closed form of
+    ``quat_from_rotation(rotation_enu_flu_to_ned_frd(rotation_from_quat(q)))`` (the
+    tests check the two agree). The map is its own inverse."""
+    w, x, y, z = np.asarray(q_enu_flu, dtype=float) / np.linalg.norm(q_enu_flu)
+    q = np.array([w + z, x + y, x - y, w - z]) * _HALF_SQRT2
+    return -q if q[0] < 0 else q
 
 
-def quat_ned_frd_to_enu_flu(q_ned_frd: np.ndarray) -> np.ndarray:
-    return quat_from_rotation(rotation_ned_frd_to_enu_flu(rotation_from_quat(q_ned_frd)))
+quat_ned_frd_to_enu_flu = quat_enu_flu_to_ned_frd
+"""Quaternion of body FRD -> world NED, as body FLU -> world ENU (the same half turns)."""
 
 
 def mavlink_rpy_from_rotation(R_enu_flu: np.ndarray) -> tuple[float, float, float]:

@@ -62,8 +62,8 @@ def measurement(t_usec, pos, vel=(0, 0, 0)):
 
 def test_the_command_is_stamped_one_period_after_its_measurement_and_compensation_moves_the_estimate():
     traj = Sinusoid(duration=2.0)
-    on = ControlPipeline(make_controller("successive", P, 250.0), traj, delay_compensation=True)
-    off = ControlPipeline(make_controller("successive", P, 250.0), traj, delay_compensation=False)
+    on = ControlPipeline.following(make_controller("successive", P, 250.0), traj, delay_compensation=True)
+    off = ControlPipeline.following(make_controller("successive", P, 250.0), traj, delay_compensation=False)
     m = measurement(8000, traj.sample(0.008).pos, (3.0, 0.0, 0.0))
     a, b = on.tick(m), off.tick(m)
     assert a.time_usec == b.time_usec == 12000

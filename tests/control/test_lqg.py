@@ -145,7 +145,7 @@ def test_filter_on_a_noisy_hover_beats_the_raw_measurement():
     sensors = SensorModel(SensorNoise(), rng)
     hover = Sinusoid(amplitude_m=(0.0, 0.0, 0.0), yaw_amplitude_rad=0.0, yaw0_rad=0.0, duration=4.0)
     ctrl = LQG(P, RATE_HZ)
-    pipeline = ControlPipeline(ctrl, hover, tail_s=1.0)
+    pipeline = ControlPipeline.following(ctrl, hover, tail_s=1.0)
     estimates = []
     estimate = ctrl.estimate
 

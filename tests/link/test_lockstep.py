@@ -80,10 +80,35 @@ def fly(port, mission, *extra):
                  "--autostart", "--sitl", f"127.0.0.1:{port}", "--settle", "1", *extra)
 
 
-def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loop(tmp_path, hop):
-    port, log = free_port(), tmp_path / "truth.csv"
+def test_a_mission_from_the_ground_takes_off_flies_hovers_and_lands(tmp_path, hop):
+    port, log, onboard = free_port(), tmp_path / "truth.csv", tmp_path / "onboard.csv"
     sitl = serve(port, hop, log)
-    vehicle = fly(port, hop, "--json")
+    vehicle = fly(port, hop, "--json", "--log", str(onboard))
+    v_out, v_err, s_err = finish(vehicle, sitl)
+    assert vehicle.returncode == 0, v_err
+    assert sitl.returncode == 0 and "the vehicle finished" in s_err, s_err
+    summary = json.loads(v_out)
+    assert summary["reason"] == "landed and disarmed"
+    events = [e["event"].split(":")[0] for e in summary["events"]]
+    assert events == ["arm", "start mission", "takeoff done", "start mission", "mission done", "land", "touchdown"]
+    assert summary["rmse_m"] < 0.05
+    truth = np.loadtxt(log, delimiter=",", skiprows=1)
+    assert truth[0, 3] == 0.0 and np.all(truth[0, 14:18] == 0.0)  # it started on the ground, rotors stopped
+    top = truth[:, 3].argmax()
+    assert truth[top, 3] == pytest.approx(2.5, abs=0.05)  # it flew to the last waypoint's altitude
+    assert truth[-1, 3] == 0.0 and np.all(truth[-40:, 3] == 0.0)  # it ended resting on the ground
+    assert np.linalg.norm(truth[-1, 1:3] - [2.0, 1.0]) < 0.05  # below the last waypoint
+    header, *rows = onboard.read_text().splitlines()
+    assert header.split(",")[1] == "mode"
+    last = rows[-1].split(",")
+    assert last[1] == "disarmed" and [float(v) for v in last[8:12]] == [0.0] * 4  # its last answer: motors stopped
+
+
+def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loop(tmp_path, hop):
+    """Both start hovering at the first waypoint, as the in-process loop does: the same trajectory to 1e-9 m."""
+    port, log = free_port(), tmp_path / "truth.csv"
+    sitl = serve(port, hop, log, "--airborne")
+    vehicle = fly(port, hop, "--json", "--airborne")
     v_out, v_err, s_err = finish(vehicle, sitl)
     assert vehicle.returncode == 0, v_err
     assert sitl.returncode == 0 and "the vehicle finished" in s_err, s_err
@@ -183,8 +208,8 @@ def test_late_duplicate_and_missing_answers_are_handled_as_documented(misbehave)
 def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_reported(tmp_path, hop, vehicle_clock):
     """The sitl on the wall clock; the vehicle answering each sample as it comes, or ticking on its own clock."""
     port = free_port()
-    sitl = serve(port, hop, tmp_path / "t.csv", "--realtime", "--duration", "30")
-    vehicle = fly(port, hop, "--json", *(["--realtime"] if vehicle_clock == "own" else []))
+    sitl = serve(port, hop, tmp_path / "t.csv", "--realtime", "--duration", "30", "--airborne")
+    vehicle = fly(port, hop, "--json", "--airborne", *(["--realtime"] if vehicle_clock == "own" else []))
     out, err, s_err = finish(vehicle, sitl)
     assert vehicle.returncode == 0, err
     summary = json.loads(out)
@@ -193,3 +218,18 @@ def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_repor
     assert "period error p50" in s_err and "overruns" in s_err
     if vehicle_clock == "own":
         assert summary["timing"]["ticks"] > 500 and summary["ticks"] > 500
+
+
+def test_the_controller_and_the_flight_settings_come_from_the_config_file_and_flags_win(tmp_path, hop):
+    config = tmp_path / "vehicle.toml"
+    config.write_text('[loop]\ncontroller = "geometric"\ndelay_compensation = false\n[flight]\nsettle_s = 0.5\n')
+    port = free_port()
+    sitl = serve(port, hop, tmp_path / "t.csv", "--airborne")
+    vehicle = start("flightstack.cli", "run", "--mission", str(hop), "--planner", "linear", "--time", "3",
+                    "--autostart", "--sitl", f"127.0.0.1:{port}", "--airborne", "--config", str(config),
+                    "--delay-comp", "on", "--json")
+    out, err, _ = finish(vehicle, sitl)
+    assert vehicle.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["controller"] == "geometric" and summary["delay_compensation"] is True
+    assert summary["flown_s"] == pytest.approx(3.5, abs=0.01)  # 3 s of mission and the file's 0.5 s of hover

@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from flightstack.model.attitude import (
@@ -142,3 +142,23 @@ def test_thesis_rate_map_derivative_matches_finite_differences(phi, theta, dphi,
     h = 1e-6
     fd = (thesis_rate_matrix(phi + h * dphi, theta + h * dtheta) - thesis_rate_matrix(phi - h * dphi, theta - h * dtheta)) / (2 * h)
     assert np.allclose(thesis_rate_matrix_dot(phi, theta, dphi, dtheta), fd, atol=1e-7)
+
+
+@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4), st.lists(st.floats(-10, 10), min_size=3, max_size=3))
+def test_rotating_by_a_quaternion_is_multiplying_by_its_matrix(q, v):
+    from flightstack.model.attitude import rotate_by_quat
+
+    q = np.array(q)
+    assume(np.linalg.norm(q) > 0.1)
+    q /= np.linalg.norm(q)
+    R = rotation_from_quat(q)
+    assert np.allclose(rotate_by_quat(q, v), R @ v, atol=1e-12)
+    assert np.allclose(rotate_by_quat(q, v, inverse=True), R.T @ v, atol=1e-12)
+
+
+@given(st.floats(-1.4, 1.4), st.floats(-3, 3), st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_the_written_out_body_rate_is_the_rate_matrix_times_the_euler_rates(theta, psi, rate):
+    from flightstack.model.attitude import euler_rate_matrix
+
+    euler = np.array([0.3, theta, psi])
+    assert np.allclose(body_rate_from_euler_rate(euler, rate), euler_rate_matrix(theta, psi) @ rate, atol=1e-12)

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from flightstack.model.attitude import quat_from_euler, rotation_from_euler, rotation_from_quat
+from flightstack.model.attitude import quat_from_euler, quat_from_rotation, rotation_from_euler, rotation_from_quat
 from flightstack.model.frames import (
     enu_to_ned,
     flu_to_frd,
@@ -22,6 +22,12 @@ from flightstack.model.frames import (
 vec = st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3).map(np.array)
 angle = st.floats(-math.pi, math.pi)
 pitch = st.floats(-1.5, 1.5)
+
+
+def test_quaternion_conversion_at_a_half_turn_in_yaw():
+    q = quat_from_euler(np.array([0.0, 0.0, -math.pi / 2]))  # nose south: w + z = 0 in the closed form
+    q_ned = quat_enu_flu_to_ned_frd(q)
+    assert np.allclose(rotation_from_quat(q_ned), rotation_enu_flu_to_ned_frd(rotation_from_quat(q)), atol=1e-12)
 
 
 def test_vector_conversions():
@@ -52,6 +58,10 @@ def test_quaternion_conversion_round_trip(phi, theta, psi):
     assert np.allclose(rotation_from_quat(q_ned), rotation_enu_flu_to_ned_frd(rotation_from_quat(q)), atol=1e-12)
     back = quat_ned_frd_to_enu_flu(q_ned)
     assert np.allclose(back, q, atol=1e-9) or np.allclose(back, -q, atol=1e-9)
+    # the closed form is the matrix path, sign included (w >= 0; either sign where w = 0)
+    ref = quat_from_rotation(rotation_enu_flu_to_ned_frd(rotation_from_quat(q)))
+    assert np.allclose(q_ned, ref, atol=1e-12) or (abs(ref[0]) < 1e-9 and np.allclose(q_ned, -ref, atol=1e-12))
+    assert q_ned[0] >= 0 and np.linalg.norm(q_ned) == pytest.approx(1.0)
 
 
 @given(angle, st.floats(-1.5, 1.5), angle)

@@ -1,0 +1,136 @@
+"""The vehicle process's configuration file: vehicle constants, loop settings and flight settings.
+
+One TOML file, every table optional::
+
+    [vehicle]          # complete, or absent for the thesis vehicle (flightstack/params.py)
+    mass_kg = 0.468
+    ...
+    [loop]             # any subset; the rest keeps its default
+    controller = "lqg"
+    rate_hz = 500.0
+    [flight]           # any subset of FlightSettings (flightstack/mission/flight.py)
+    land_speed_m_s = 0.3
+
+Command-line flags win over the file, the file over the defaults. ``flightstack params
+--toml`` prints a complete file to start from. An unknown table or key, a value of the
+wrong type or out of its range is refused with a ``ParamError`` naming the key and the
+file; nothing is half-loaded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flightstack.mission.flight import FlightSettings
+from flightstack.params import ParamError, VehicleParams, params_from_mapping, read_toml, to_toml
+from flightstack.rates import RateTable
+
+CONTROLLER_NAMES = ("successive", "lqg", "feedback_lin", "geometric")
+PLANNER_NAMES = ("", "spline", "linear", "minsnap")
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How the vehicle's loop runs (units in the names)."""
+
+    controller: str = "successive"
+    """successive, lqg, feedback_lin or geometric"""
+    planner: str = ""
+    """spline, linear or minsnap; "" for the mission's own (a scenario's, else spline)"""
+    rate_hz: float = 250.0
+    """control tick and sensor rate"""
+    delay_compensation: bool = True
+    """predict the state one period ahead (chapter 4)"""
+    sensor_timeout_s: float = 2.0
+    """no sensor sample for this long is the sensor-loss failsafe"""
+    progress_hz: float = 1.0
+    """progress line on stderr (0: none); must divide rate_hz"""
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLER_NAMES:
+            raise ParamError(f"must be one of {', '.join(CONTROLLER_NAMES)}, got {self.controller!r}",
+                             field_name="controller")
+        if self.planner not in PLANNER_NAMES:
+            raise ParamError(f"must be one of spline, linear, minsnap or \"\", got {self.planner!r}",
+                             field_name="planner")
+        for name in ("rate_hz", "sensor_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParamError(f"must be positive, got {value!r}", field_name=name)
+        try:
+            self.rates()
+        except ValueError as exc:
+            raise ParamError(str(exc), field_name="progress_hz") from None
+
+    def rates(self, rate_hz: float | None = None) -> RateTable:
+        """The loop's rates table (``flightstack/rates.py``) at ``rate_hz`` (default: this one's)."""
+        base = self.rate_hz if rate_hz is None else rate_hz
+        return RateTable(base, {"control": base, "log": base, "progress": self.progress_hz})
+
+
+@dataclass(frozen=True)
+class Config:
+    vehicle: VehicleParams = dataclasses.field(default_factory=VehicleParams)
+    loop: LoopSettings = dataclasses.field(default_factory=LoopSettings)
+    flight: FlightSettings = dataclasses.field(default_factory=FlightSettings)
+
+
+def _typed(cls, table: dict[str, Any], section: str, path: str | Path):
+    """``cls`` with the defaults overridden by ``table``; types checked before the class's own checks."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise ParamError(f"unknown key in [{section}] (known: {', '.join(fields)})", field_name=key, path=path)
+        kind = type(fields[key].default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise ParamError(f"must be a {kind.__name__}, got {value!r}", field_name=f"{section}.{key}", path=path)
+        values[key] = value
+    try:
+        return cls(**values)
+    except ParamError as exc:
+        raise ParamError(str(exc), path=path) from None
+    except ValueError as exc:
+        raise ParamError(str(exc), field_name=section, path=path) from None
+
+
+def load_config(path: str | Path) -> Config:
+    doc = read_toml(path)
+    for key, table in doc.items():
+        if key not in ("vehicle", "loop", "flight"):
+            raise ParamError("unknown table; known: [vehicle], [loop], [flight]", field_name=key, path=path)
+        if not isinstance(table, dict):
+            raise ParamError("must be a table", field_name=key, path=path)
+    vehicle = params_from_mapping(doc["vehicle"], path) if "vehicle" in doc else VehicleParams()
+    return Config(vehicle, _typed(LoopSettings, doc.get("loop", {}), "loop", path),
+                  _typed(FlightSettings, doc.get("flight", {}), "flight", path))
+
+
+def vehicle_params(path: str | Path | None) -> VehicleParams:
+    """The vehicle of a configuration file, or the thesis vehicle without one."""
+    return load_config(path).vehicle if path else VehicleParams()
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return repr(value)
+
+
+def config_toml(config: Config) -> str:
+    """A complete configuration file for ``config`` (the vehicle table with units and sources as comments)."""
+    lines = [to_toml(config.vehicle)]
+    for section, settings in (("loop", config.loop), ("flight", config.flight)):
+        lines.append(f"[{section}]")
+        for f in dataclasses.fields(settings):
+            lines.append(f"{f.name} = {_toml_value(getattr(settings, f.name))}")
+        lines.append("")
+    return "\n".join(lines)

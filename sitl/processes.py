@@ -1,0 +1,62 @@
+"""The two processes of a simulated flight, started together on a free loopback port and always stopped."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Finished:
+    """What each process printed and returned."""
+
+    vehicle_code: int
+    vehicle_out: str
+    vehicle_err: str
+    sitl_code: int
+    sitl_out: str
+    sitl_err: str
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float, progress) -> tuple[str, str]:
+    """``proc.communicate()`` within ``timeout_s``, calling ``progress(elapsed_s)`` about once a second."""
+    start = time.monotonic()
+    while True:
+        left = timeout_s - (time.monotonic() - start)
+        try:
+            return proc.communicate(timeout=max(min(left, 1.0), 0.01) if progress else max(left, 0.01))
+        except subprocess.TimeoutExpired:
+            if time.monotonic() - start >= timeout_s:
+                raise
+            progress(time.monotonic() - start)
+
+
+def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 600.0, progress=None) -> Finished:
+    """``sitl serve SITL_ARGS`` and ``flightstack run VEHICLE_ARGS`` on one free port of 127.0.0.1.
+
+    Both are bounded by ``timeout_s`` and killed if they are still running at the end,
+    also when something fails in between. ``progress(elapsed_s)`` is called about once a
+    second while the vehicle flies."""
+    port = free_port()
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), *sitl_args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    vehicle = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}",
+                                *vehicle_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        v_out, v_err = _wait(vehicle, timeout_s, progress)
+        s_out, s_err = sitl.communicate(timeout=30)
+    finally:
+        for proc in (vehicle, sitl):
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return Finished(vehicle.returncode, v_out, v_err, sitl.returncode, s_out, s_err)

@@ -1,0 +1,106 @@
+"""The flight executive flown in process against the truth plant: takeoff, mission, hover, landing.
+
+The plant starts resting on the ground with its rotors stopped; the vehicle logic
+(``flightstack/vehicle.py``) is the one the vehicle process runs.
+"""
+
+import numpy as np
+import pytest
+
+from flightstack.control.pipeline import ControlPipeline
+from flightstack.control.registry import CONTROLLERS, make_controller
+from flightstack.estimation.noise import SensorNoise
+from flightstack.messages import State
+from flightstack.mission.commander import Mode
+from flightstack.mission.flight import FlightExecutive, FlightSettings, prearm_failure
+from flightstack.params import VehicleParams
+from flightstack.trajectory.planning import plan
+from flightstack.vehicle import Vehicle
+from sitl.world import World
+
+P = VehicleParams()
+WAYPOINTS = np.array([[0.0, 0.0, 2.0], [2.0, 0.0, 2.5], [2.0, 2.0, 3.0]])
+
+
+def fly(controller="successive", start=(0.0, 0.0, 0.0), airborne_plant=False, max_s=40.0, settings=None):
+    """Fly WAYPOINTS from ``start``; per tick (time, true position, reference, mode, rotor command)."""
+    mission = plan("spline", WAYPOINTS, P).trajectory
+    pipeline = ControlPipeline(make_controller(controller, P, 250.0))
+    executive = FlightExecutive(mission, pipeline.table(mission), pipeline.table, pipeline.period_usec, settings)
+    vehicle = Vehicle(pipeline, executive)
+    world = World(P, start, 0.0, noise=SensorNoise(), seed=1, airborne=airborne_plant)
+    rows, events = [], []
+    for _ in range(int(max_s * 250)):
+        m = world.sample()
+        out = vehicle.tick(m)
+        events += [(m.time_usec, t.reason.split(":")[0]) for t in out.transitions]
+        ref = executive.at(m.time_usec * 1e-6).sample.pos if executive.phase is not None else np.full(3, np.nan)
+        rows.append((m.time_usec * 1e-6, world.plant.pos, ref, out.mode, out.rotor_speed, world.plant.on_ground))
+        world.advance(pipeline.period_usec, out.rotor_speed)
+        if executive.finished:
+            break
+    return rows, events, executive
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_each_controller_takes_off_flies_the_mission_hovers_and_lands(controller):
+    rows, events, executive = fly(controller)
+    assert [e for _, e in events] == ["arm", "start mission", "takeoff done", "start mission", "mission done",
+                                      "land", "touchdown"]
+    assert executive.finished and executive.mode is Mode.DISARMED
+    tracked = [np.linalg.norm(pos - ref) for _, pos, ref, mode, _, _ in rows
+               if mode in (Mode.TAKEOFF, Mode.MISSION, Mode.HOLD)]
+    assert np.sqrt(np.mean(np.square(tracked))) < 0.02  # true position against the reference
+    _t, pos, _, _, cmd, on_ground = rows[-1]
+    assert on_ground and np.linalg.norm(pos[:2] - WAYPOINTS[-1, :2]) < 0.05 and np.all(cmd == 0.0)
+    assert max(r[1][2] for r in rows) == pytest.approx(3.0, abs=0.03)
+    # the hover at the end lasted settle_s, and the landing did not take long
+    (t_done,), (t_land,), (t_touch,) = ([t for t, e in events if e == name] for name in
+                                        ("mission done", "land", "touchdown"))
+    assert (t_land - t_done) * 1e-6 == pytest.approx(FlightSettings().settle_s, abs=0.005)
+    assert (t_touch - t_land) * 1e-6 < 12.0
+
+
+@pytest.mark.timeout(120)
+def test_the_reference_is_continuous_across_the_joins_and_a_transit_reaches_the_first_waypoint():
+    rows, events, _ = fly(start=(1.0, -1.0, 0.0))  # not below the first waypoint: climb, then transit to it
+    refs = np.array([r[2] for r in rows if r[3].airborne and np.all(np.isfinite(r[2]))])
+    steps = np.linalg.norm(np.diff(refs, axis=0), axis=1)
+    fastest = max(plan("spline", WAYPOINTS, P).report.peak_speed_m_s, FlightSettings().climb_speed_m_s)
+    assert steps.max() < fastest * 0.004 * 1.01  # no jump: never more than the fastest leg moves in one tick
+    accel = np.linalg.norm(np.diff(refs, 2, axis=0), axis=1) / 0.004**2
+    assert accel.max() < 20.0  # no jump in velocity at a join either
+    takeoff_end = next(t for t, e in events if e == "takeoff done") * 1e-6
+    at_end = next(r[2] for r in rows if abs(r[0] - takeoff_end) < 1e-6)
+    assert np.allclose(at_end, WAYPOINTS[0], atol=1e-9)
+    climb = [r[2] for r in rows if r[3] is Mode.TAKEOFF]
+    assert np.allclose(climb[len(climb) // 4][:2], climb[0][:2], atol=1e-12)  # it climbs straight up first
+    assert np.allclose(climb[0][:2], [1.0, -1.0], atol=0.03)  # from where it stood (as measured)
+
+
+@pytest.mark.timeout(120)
+def test_in_the_air_the_touchdown_detector_does_not_fire():
+    """Armed while hovering 5 m up, the vehicle takes that height for the ground: its landing ends 1 m lower,
+    in the air, and no touchdown may be declared there."""
+    rows, events, executive = fly(start=(0.0, 0.0, 5.0), airborne_plant=True, max_s=35.0)
+    assert "land" in [e for _, e in events] and "touchdown" not in [e for _, e in events]
+    assert not executive.finished and executive.mode is Mode.LAND
+    assert not any(r[5] for r in rows)  # never on the ground
+    assert rows[-1][1][2] == pytest.approx(4.0, abs=0.05)  # hovering at the end of the descent
+
+
+def state(vel=(0, 0, 0), euler=(0, 0, 0), rate=(0, 0, 0)):
+    return State(0, np.zeros(3), np.array(vel, float), np.array(euler, float), np.zeros(3), np.array(rate, float))
+
+
+@pytest.mark.parametrize("s, words", [(state(vel=(0.3, 0, 0)), "moving"), (state(rate=(0, 0, 0.3)), "turning"),
+                                      (state(euler=(0.2, 0.0, 0.0)), "tilted")])
+def test_pre_arm_refuses_a_vehicle_that_is_not_at_rest_and_level(s, words):
+    assert words in prearm_failure(s, FlightSettings())
+    assert prearm_failure(state(), FlightSettings()) is None
+
+
+def test_bad_flight_settings_are_refused():
+    with pytest.raises(ValueError, match="land_speed_m_s"):
+        FlightSettings(land_speed_m_s=0.0)

@@ -1,0 +1,56 @@
+"""The vehicle's configuration file: partial tables over defaults, strict checks, a complete template."""
+
+import subprocess
+import sys
+
+import pytest
+
+from flightstack.config import Config, LoopSettings, config_toml, load_config, vehicle_params
+from flightstack.mission.flight import FlightSettings
+from flightstack.params import ParamError, VehicleParams
+
+
+def test_partial_tables_override_only_what_they_name(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('[loop]\ncontroller = "lqg"\nrate_hz = 500\n[flight]\nland_speed_m_s = 0.3\n')
+    c = load_config(path)
+    assert c.loop == LoopSettings(controller="lqg", rate_hz=500.0)
+    assert c.flight == FlightSettings(land_speed_m_s=0.3)
+    assert c.vehicle == VehicleParams()
+    assert vehicle_params(None) == VehicleParams() and vehicle_params(path) == VehicleParams()
+
+
+def test_the_template_is_complete_and_loads_back_to_the_defaults(tmp_path):
+    path = tmp_path / "all.toml"
+    path.write_text(config_toml(Config()))
+    assert load_config(path) == Config()
+    out = subprocess.run([sys.executable, "-m", "flightstack.cli", "params", "--toml"], capture_output=True, text=True, check=False,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout == config_toml(Config())
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[loop]\ncontroller = \"pid\"\n", "controller"),
+    ("[loop]\nrate_hz = \"fast\"\n", "loop.rate_hz"),
+    ("[loop]\nrate_hz = -5.0\n", "rate_hz"),
+    ("[loop]\ndelay_compensation = 1\n", "loop.delay_compensation"),
+    ("[loop]\nspeed = 3\n", "unknown key"),
+    ("[flight]\nsettle_s = 0\n", "settle_s"),
+    ("[wings]\nspan = 3\n", "unknown table"),
+    ("[vehicle]\nmass_kg = 0.5\n", "missing"),
+    ("[loop\n", "not valid TOML"),
+])
+def test_bad_files_are_refused_naming_the_key_and_the_file(tmp_path, text, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ParamError) as err:
+        load_config(path)
+    assert words in str(err.value) and "bad.toml" in str(err.value)
+
+
+def test_a_bad_config_stops_the_vehicle_process_before_it_flies(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[loop]\ncontroller = \"pid\"\n")
+    out = subprocess.run([sys.executable, "-m", "flightstack.cli", "run", "--scenario", "linear63", "--autostart",
+                          "--config", str(path)], capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 2 and "controller" in out.stderr and "Traceback" not in out.stderr
