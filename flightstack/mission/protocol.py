@@ -1,0 +1,436 @@
+"""The vehicle side of the MAVLink mission microservice as a pure state machine.
+
+:class:`MissionServer` has no socket, no clock and no thread: the vehicle hands it every decoded
+MAVLink message with the time it arrived (:meth:`MissionServer.handle`), calls
+:meth:`MissionServer.poll` regularly for the timeouts, and sends whatever message objects they
+return (each addressed to its partner, or broadcast for STATUSTEXT and MISSION_CURRENT) with its
+own MAVLink encoder, whose source ids must be the server's ``system_id`` and ``component_id``.
+
+Transactions (https://mavlink.io/en/services/mission.html), one at a time, each with one partner
+(the sender's system and component id):
+
+* **upload**: MISSION_COUNT -> MISSION_REQUEST_INT(0) ... MISSION_ITEM_INT(n-1) -> MISSION_ACK.
+  Items are requested in order. An item whose seq is not the one requested (a duplicate of one
+  already stored, or out of order) is ignored; only the timeout re-requests: after
+  ``timeout_s`` without the requested item the request is sent again, up to ``retries`` times,
+  then the upload is given up with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED and a STATUSTEXT.
+  Each item is checked on arrival (:func:`~flightstack.mission.items.validate_item`), the whole
+  mission when the last one is in (:func:`~flightstack.mission.items.validate_mission`), then the
+  injected ``check`` (the planner's feasibility verdict). MISSION_COUNT with count 0 clears.
+* **download**: MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT(i) -> MISSION_ITEM_INT(i)
+  (the deprecated MISSION_REQUEST is answered with MISSION_ITEM_INT too), ended by the partner's
+  MISSION_ACK. The partner is the side waiting, so the server re-sends nothing here; it forgets the
+  download after ``timeout_s * (retries + 1)`` without a request (the partner's whole retry window).
+* **clear**: MISSION_CLEAR_ALL -> MISSION_ACK (MAV_MISSION_TYPE_ALL clears the mission too, the
+  only type held here).
+* MISSION_SET_CURRENT -> MISSION_CURRENT (not a transaction; see :meth:`MissionServer.handle`).
+
+Every refusal sends a STATUSTEXT (severity error, or warning for "busy") saying why, then the
+MISSION_ACK with the fitting MAV_MISSION_RESULT; texts longer than STATUSTEXT's 50 characters go
+in chunks with the MAVLink 2 ``id``/``chunk_seq`` fields. A refusal keeps the previous mission.
+While a transaction runs, a transaction message from another partner gets MAV_MISSION_DENIED and
+the running one continues; a new MISSION_COUNT, MISSION_REQUEST_LIST or MISSION_CLEAR_ALL from
+the same partner replaces it. A mission type other than MAV_MISSION_TYPE_MISSION gets
+MAV_MISSION_UNSUPPORTED.
+
+Where the spec leaves it open, decided here:
+
+* A lost final MISSION_ACK: the partner re-sends the last item it sent; for
+  ``timeout_s * (retries + 1)`` after an upload ended the server answers that item with the same
+  ACK again instead of ignoring it.
+* During an upload, a MISSION_ACK from the partner cancels it only with
+  MAV_MISSION_OPERATION_CANCELLED (the spec's cancel); any other ACK is a stale one (say a
+  duplicate of the partner's download ACK) and is ignored, as are MISSION_REQUEST(_INT) from
+  the uploading partner.
+* Item requests outside a transaction are served from the accepted mission (the partner's
+  download may have been forgotten while it still retried); a requested seq beyond the mission
+  gets MAV_MISSION_INVALID_SEQUENCE.
+* MISSION_SET_CURRENT with a seq outside the mission: a STATUSTEXT warning and MISSION_CURRENT
+  with the unchanged seq (the message has no ACK).
+* A ``check`` callback refusing a plan the vehicle cannot fly should use MAV_MISSION_INVALID
+  with the seq of the first item at fault (or None for the whole plan); a rejection carrying
+  MAV_MISSION_ACCEPTED is turned into MAV_MISSION_ERROR.
+* Target ids: a message is handled when its target_system and target_component are the
+  server's own or 0 (broadcast).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection, validate_item, validate_mission
+
+MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | None]
+"""the vehicle's own verdict on a structurally valid mission: None to accept, a rejection to refuse"""
+
+Partner = tuple[int, int]
+"""(system id, component id) of the other end of a transaction"""
+
+STATUSTEXT_LEN = 50
+"""characters in one STATUSTEXT"""
+
+MISSION_MESSAGES = frozenset({
+    "MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ITEM_INT",
+    "MISSION_ITEM", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+})
+"""the message types :meth:`MissionServer.handle` acts on (everything else is ignored)"""
+
+_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+
+
+@dataclass
+class _Upload:
+    partner: Partner
+    count: int
+    items: list[MissionItem]
+    last_request_s: float
+    retries_used: int = 0
+
+
+@dataclass
+class _Download:
+    partner: Partner
+    mission: tuple[MissionItem, ...]
+    last_request_s: float
+
+
+@dataclass
+class _Linger:
+    """The end of an upload, kept to answer a re-sent last item when the final ACK was lost."""
+
+    partner: Partner
+    seq: int
+    reply: list
+    until_s: float
+
+
+class MissionServer:
+    """The vehicle's mission store and the vehicle end of the mission protocol (pure: no I/O, no clock).
+
+    ``system_id``/``component_id`` are the vehicle's own; ``check`` is called with the complete,
+    structurally valid mission before it is accepted; ``limits`` (None: the default
+    :class:`MissionLimits`) and ``home`` (lat [deg], lon [deg], alt [m AMSL], or None; an attribute
+    the vehicle may update) feed the validation;
+    ``timeout_s`` [s] and ``retries`` are the protocol's (1.5 s and 5 by the spec);
+    ``stream_period_s`` [s] is the period of :meth:`mission_current`.
+    """
+
+    def __init__(self, system_id: int = 1, component_id: int = 1, *, check: MissionCheck | None = None,
+                 limits: MissionLimits | None = None, home: Sequence[float] | None = None,
+                 timeout_s: float = 1.5, retries: int = 5, stream_period_s: float = 1.0):
+        if not timeout_s > 0.0 or retries < 0 or not stream_period_s > 0.0:
+            raise ValueError("timeout_s and stream_period_s must be > 0 and retries >= 0")
+        self.system_id = system_id
+        self.component_id = component_id
+        self.check = check
+        self.limits = MissionLimits() if limits is None else limits
+        self.home = home
+        self.timeout_s = float(timeout_s)
+        self.retries = int(retries)
+        self.stream_period_s = float(stream_period_s)
+        self._mission: tuple[MissionItem, ...] = ()
+        self._current_seq = 0
+        self._reached: set[int] = set()
+        self._version = 0
+        self._transfer: _Upload | _Download | None = None
+        self._linger: _Linger | None = None
+        self._text_id = 0
+        self._last_stream_s: float | None = None
+        self._last_rejection: MissionRejection | None = None
+
+    # --- state ------------------------------------------------------------------------------------------------------
+
+    @property
+    def mission(self) -> tuple[MissionItem, ...]:
+        """the accepted mission (empty: none)"""
+        return self._mission
+
+    @property
+    def current_seq(self) -> int:
+        """sequence number of the current item (0 with no mission)"""
+        return self._current_seq
+
+    @property
+    def version(self) -> int:
+        """counts the accepted missions and clears of a mission; a change means: plan again"""
+        return self._version
+
+    @property
+    def partner(self) -> Partner | None:
+        """(system, component) of the running transaction's partner, None when idle"""
+        return None if self._transfer is None else self._transfer.partner
+
+    @property
+    def busy(self) -> bool:
+        """True while an upload or download runs"""
+        return self._transfer is not None
+
+    @property
+    def last_rejection(self) -> MissionRejection | None:
+        """the latest refusal this server sent (for the vehicle's log), None if none yet"""
+        return self._last_rejection
+
+    @property
+    def mission_state(self) -> int:
+        """MISSION_STATE: NO_MISSION, NOT_STARTED (nothing reached yet), ACTIVE or COMPLETE (last item reached)"""
+        if not self._mission:
+            return mavlink.MISSION_STATE_NO_MISSION
+        if len(self._mission) - 1 in self._reached:
+            return mavlink.MISSION_STATE_COMPLETE
+        return mavlink.MISSION_STATE_ACTIVE if self._reached else mavlink.MISSION_STATE_NOT_STARTED
+
+    # --- the vehicle's own calls ------------------------------------------------------------------------------------
+
+    def set_current(self, seq: int) -> list:
+        """Make item ``seq`` current (the vehicle's own decision): [MISSION_CURRENT]. ValueError if out of range."""
+        self._require_seq(seq)
+        self._current_seq = seq
+        self._reached.discard(len(self._mission) - 1)
+        return [self._current_message()]
+
+    def reached(self, seq: int) -> list:
+        """The vehicle reached item ``seq``: [MISSION_ITEM_REACHED] and, on a change, MISSION_CURRENT.
+
+        Reaching the current item makes the next one current; reaching the last completes the
+        mission. ValueError if ``seq`` is out of range.
+        """
+        self._require_seq(seq)
+        before = (self._current_seq, self.mission_state)
+        self._reached.add(seq)
+        if seq == self._current_seq and seq + 1 < len(self._mission):
+            self._current_seq = seq + 1
+        out = [mavlink.MAVLink_mission_item_reached_message(seq)]
+        if (self._current_seq, self.mission_state) != before:
+            out.append(self._current_message())
+        return out
+
+    def mission_current(self, now_s: float) -> list:
+        """[MISSION_CURRENT] when the stream is due (first call, then every ``stream_period_s``), else []."""
+        if self._last_stream_s is not None and now_s - self._last_stream_s < self.stream_period_s:
+            return []
+        self._last_stream_s = now_s
+        return [self._current_message()]
+
+    # --- the protocol -----------------------------------------------------------------------------------------------
+
+    def handle(self, msg, now_s: float) -> list:
+        """Act on one decoded incoming message received at ``now_s`` [s]; return the messages to send.
+
+        Messages that are not mission messages, or not addressed to this system and component
+        (0 counts as broadcast), give [].
+        """
+        kind = msg.get_type()
+        if kind not in MISSION_MESSAGES or not self._addressed(msg):
+            return []
+        self._expire(now_s)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mission_type = getattr(msg, "mission_type", _MISSION)
+        if kind == "MISSION_SET_CURRENT":
+            return self._on_set_current(msg.seq)
+        if kind == "MISSION_ACK":
+            return self._on_ack(src, msg.type)
+        if kind == "MISSION_CLEAR_ALL":
+            if mission_type not in (_MISSION, mavlink.MAV_MISSION_TYPE_ALL):
+                return self._unsupported(src, mission_type)
+        elif mission_type != _MISSION:
+            if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+                if not (isinstance(self._transfer, _Upload) and self._transfer.partner == src):
+                    return []
+                self._transfer = None
+            return self._unsupported(src, mission_type)
+        if (busy := self._busy_for(src, kind, mission_type)) is not None:
+            return busy
+        if kind == "MISSION_COUNT":
+            return self._on_count(src, msg.count, now_s)
+        if kind == "MISSION_CLEAR_ALL":
+            self._transfer = None
+            self._linger = None
+            return self._clear(src, mission_type)
+        if kind == "MISSION_REQUEST_LIST":
+            return self._on_request_list(src, now_s)
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            return self._on_request(src, msg.seq, now_s)
+        return self._on_item(src, msg, now_s)
+
+    def poll(self, now_s: float) -> list:
+        """The timeouts at ``now_s`` [s]: re-request the awaited upload item, or give the upload up; forget an
+        idle download. Returns the messages to send."""
+        self._expire(now_s)
+        up = self._transfer
+        if not isinstance(up, _Upload) or now_s - up.last_request_s < self.timeout_s:
+            return []
+        seq = len(up.items)
+        if up.retries_used < self.retries:
+            up.retries_used += 1
+            up.last_request_s = now_s
+            return [self._request(up.partner, seq)]
+        self._transfer = None
+        return self._refuse(up.partner, MissionRejection(
+            mavlink.MAV_MISSION_OPERATION_CANCELLED, seq,
+            f"Mission upload timed out at item {seq} of {up.count}; old mission kept."))
+
+    # --- transactions -----------------------------------------------------------------------------------------------
+
+    def _busy_for(self, src: Partner, kind: str, mission_type: int) -> list | None:
+        """DENIED for a transaction message from another partner while one runs; None when ``src`` may go on."""
+        t = self._transfer
+        if t is None or t.partner == src or kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            return None
+        what = "upload" if isinstance(t, _Upload) else "download"
+        return self._refuse(src, MissionRejection(
+            mavlink.MAV_MISSION_DENIED, None,
+            f"Mission {what} busy with {t.partner[0]}/{t.partner[1]}; try later."),
+            mission_type=mission_type, severity=mavlink.MAV_SEVERITY_WARNING)
+
+    def _on_count(self, src: Partner, count: int, now_s: float) -> list:
+        self._transfer = None  # a new transaction from the same partner replaces the running one
+        self._linger = None
+        if count == 0:
+            return self._clear(src, _MISSION)
+        if count > self.limits.max_items:
+            return self._refuse(src, MissionRejection(
+                mavlink.MAV_MISSION_NO_SPACE, None,
+                f"Mission too big: {count} items, at most {self.limits.max_items}."))
+        self._transfer = _Upload(src, count, [], now_s)
+        return [self._request(src, 0)]
+
+    def _on_item(self, src: Partner, msg, now_s: float) -> list:
+        up = self._transfer
+        if not (isinstance(up, _Upload) and up.partner == src):
+            lg = self._linger
+            if lg is not None and lg.partner == src and msg.seq == lg.seq:
+                return list(lg.reply)  # the final ACK was lost: say it again
+            return []
+        if msg.seq != len(up.items):
+            return []  # a duplicate or out of order: ignored, the timeout re-requests
+        item = MissionItem.from_message(msg)
+        bad = validate_item(item, self.limits, self.home)
+        if bad is None and len(up.items) + 1 < up.count:
+            up.items.append(item)
+            up.last_request_s = now_s
+            up.retries_used = 0
+            return [self._request(src, len(up.items))]
+        self._transfer = None
+        if bad is None:
+            up.items.append(item)
+            mission = tuple(up.items)
+            bad = validate_mission(mission, self.limits, self.home)
+            if bad is None and self.check is not None:
+                bad = self.check(mission)
+                if bad is not None and bad.result == mavlink.MAV_MISSION_ACCEPTED:
+                    bad = MissionRejection(mavlink.MAV_MISSION_ERROR, bad.seq, bad.message)
+        if bad is not None:
+            reply = self._refuse(src, bad)
+            out = reply
+        else:
+            reply = [self._ack(src, mavlink.MAV_MISSION_ACCEPTED, _MISSION)]
+            self._set_mission(mission)
+            out = [*reply, self._current_message()]
+        self._linger = _Linger(src, msg.seq, reply, now_s + self._window_s)
+        return out
+
+    def _on_request_list(self, src: Partner, now_s: float) -> list:
+        self._transfer = None
+        self._linger = None
+        if self._mission:
+            self._transfer = _Download(src, self._mission, now_s)
+        return [mavlink.MAVLink_mission_count_message(src[0], src[1], len(self._mission), _MISSION)]
+
+    def _on_request(self, src: Partner, seq: int, now_s: float) -> list:
+        t = self._transfer
+        if isinstance(t, _Upload):
+            return []  # the uploading partner's own stale request (others were denied above)
+        if isinstance(t, _Download):
+            t.last_request_s = now_s
+            mission = t.mission
+        else:
+            mission = self._mission
+        if seq >= len(mission):
+            self._transfer = None
+            return self._refuse(src, MissionRejection(
+                mavlink.MAV_MISSION_INVALID_SEQUENCE, seq,
+                f"Item {seq} requested; the mission has {len(mission)}."))
+        return [mission[seq].to_message(*src)]
+
+    def _on_ack(self, src: Partner, result: int) -> list:
+        t = self._transfer
+        if t is None or t.partner != src:
+            return []
+        if isinstance(t, _Download) or result == mavlink.MAV_MISSION_OPERATION_CANCELLED:
+            self._transfer = None
+        return []
+
+    def _on_set_current(self, seq: int) -> list:
+        if 0 <= seq < len(self._mission):
+            return self.set_current(seq)
+        text = f"Cannot make item {seq} current: mission has {len(self._mission)}."
+        self._last_rejection = MissionRejection(mavlink.MAV_MISSION_INVALID_SEQUENCE, seq, text)
+        return [*self._statustext(mavlink.MAV_SEVERITY_WARNING, text), self._current_message()]
+
+    def _clear(self, src: Partner, mission_type: int) -> list:
+        if self._mission:
+            self._set_mission(())
+        return [self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mission_type), self._current_message()]
+
+    def _unsupported(self, src: Partner, mission_type: int) -> list:
+        name = mavlink.enums["MAV_MISSION_TYPE"].get(mission_type)
+        return self._refuse(src, MissionRejection(
+            mavlink.MAV_MISSION_UNSUPPORTED, None,
+            f"{name.name if name else mission_type} is not supported."),
+            mission_type=mission_type)
+
+    # --- helpers ----------------------------------------------------------------------------------------------------
+
+    @property
+    def _window_s(self) -> float:
+        return self.timeout_s * (self.retries + 1)
+
+    def _expire(self, now_s: float) -> None:
+        if isinstance(self._transfer, _Download) and now_s - self._transfer.last_request_s >= self._window_s:
+            self._transfer = None
+        if self._linger is not None and now_s >= self._linger.until_s:
+            self._linger = None
+
+    def _addressed(self, msg) -> bool:
+        return (getattr(msg, "target_system", 0) in (0, self.system_id)
+                and getattr(msg, "target_component", 0) in (0, self.component_id))
+
+    def _require_seq(self, seq: int) -> None:
+        if not 0 <= seq < len(self._mission):
+            raise ValueError(f"item {seq} is not in the mission of {len(self._mission)} items")
+
+    def _set_mission(self, mission: tuple[MissionItem, ...]) -> None:
+        self._mission = mission
+        self._current_seq = 0
+        self._reached = set()
+        self._version += 1
+
+    def _request(self, partner: Partner, seq: int):
+        return mavlink.MAVLink_mission_request_int_message(partner[0], partner[1], seq, _MISSION)
+
+    def _ack(self, partner: Partner, result: int, mission_type: int):
+        return mavlink.MAVLink_mission_ack_message(partner[0], partner[1], result, mission_type)
+
+    def _current_message(self):
+        return mavlink.MAVLink_mission_current_message(self._current_seq, len(self._mission), self.mission_state, 0)
+
+    def _refuse(self, partner: Partner, rejection: MissionRejection, *, mission_type: int = _MISSION,
+                severity: int = mavlink.MAV_SEVERITY_ERROR) -> list:
+        """STATUSTEXT(s) saying why, then the MISSION_ACK with the rejection's result."""
+        self._last_rejection = rejection
+        return [*self._statustext(severity, rejection.message), self._ack(partner, rejection.result, mission_type)]
+
+    def _statustext(self, severity: int, text: str) -> list:
+        """``text`` as one STATUSTEXT, or as chunks sharing a non-zero id when longer than 50 characters
+        (the last chunk shorter than 50, an empty one if need be, marks the end)."""
+        raw = text.encode("ascii", errors="replace")
+        if len(raw) <= STATUSTEXT_LEN:
+            return [mavlink.MAVLink_statustext_message(severity, raw, 0, 0)]
+        self._text_id = self._text_id % 0xFFFF + 1
+        chunks = [raw[i:i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+        if len(chunks[-1]) == STATUSTEXT_LEN:
+            chunks.append(b"")
+        return [mavlink.MAVLink_statustext_message(severity, c, self._text_id, i) for i, c in enumerate(chunks)]

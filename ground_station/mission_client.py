@@ -1,0 +1,371 @@
+"""The ground-station end of the MAVLink mission microservice: blocking upload, download, clear and set-current.
+
+:class:`MissionClient` drives one transaction at a time over a pymavlink connection, of which it
+uses only ``conn.mav.send(msg)``, ``conn.recv_match(type=[...], blocking=True, timeout=...)`` and
+(when present) ``conn.mav.srcSystem``/``srcComponent`` to skip messages addressed to others. The
+messages it builds are MAVLink 2 ones (``pymavlink.dialects.v20.common``), so ``conn.mav`` must be
+a MAVLink 2 encoder: :func:`mavlink2_connection` opens a mavutil connection that is one without
+touching mavutil's process-wide dialect switch.
+
+Protocol (https://mavlink.io/en/services/mission.html): the side waiting for an answer re-sends
+its last message after ``timeout_s`` without one (1.5 s by the spec), up to ``retries`` times (5),
+then the call raises :class:`MissionError` with :attr:`MissionResult.TIMEOUT`. Only messages from
+the target vehicle count, and a message that is not the awaited one (a duplicate, an item out of
+order, a stream message) neither answers nor restarts the timeout. In an upload every item
+request is answered with the requested item (the vehicle re-requests an item that was lost), the
+deprecated MISSION_REQUEST with MISSION_ITEM_INT too. A download ends with the client's
+MISSION_ACK. A refusal (an error MISSION_ACK) raises :class:`MissionError` with the
+MAV_MISSION_RESULT and, when the vehicle sent one, the text of its STATUSTEXT (chunks joined).
+
+Choices where the spec is silent: an ACCEPTED ACK in an upload counts only once the last item
+has been sent (an earlier one is stale, say the vehicle repeating the ACK of a previous upload);
+a download whose MISSION_COUNT changes midway raises :attr:`MissionResult.PROTOCOL_ERROR`; a
+MISSION_SET_CURRENT is done when MISSION_CURRENT shows the new seq, and refused when the vehicle
+sent a warning STATUSTEXT and MISSION_CURRENT shows another seq.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from collections.abc import Callable, Iterable
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.mission.items import MissionItem
+
+Progress = Callable[[int, int], None]
+"""progress callback: (items done, total)"""
+
+STATUSTEXT_LEN = 50
+"""characters in one STATUSTEXT chunk"""
+TEXT_GRACE_S = 0.25
+"""longest wait [s] for the STATUSTEXT of a refusal whose MISSION_ACK came first"""
+
+_RECEIVED = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
+             "MISSION_ITEM", "MISSION_CURRENT", "STATUSTEXT"]
+_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+
+
+class MissionResult(enum.IntEnum):
+    """How a mission call ended: a MAV_MISSION_RESULT code of the vehicle's MISSION_ACK, or a failure of the link."""
+
+    ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
+    ERROR = mavlink.MAV_MISSION_ERROR
+    UNSUPPORTED_FRAME = mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    UNSUPPORTED = mavlink.MAV_MISSION_UNSUPPORTED
+    NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
+    INVALID = mavlink.MAV_MISSION_INVALID
+    INVALID_PARAM1 = mavlink.MAV_MISSION_INVALID_PARAM1
+    INVALID_PARAM2 = mavlink.MAV_MISSION_INVALID_PARAM2
+    INVALID_PARAM3 = mavlink.MAV_MISSION_INVALID_PARAM3
+    INVALID_PARAM4 = mavlink.MAV_MISSION_INVALID_PARAM4
+    INVALID_PARAM5_X = mavlink.MAV_MISSION_INVALID_PARAM5_X
+    INVALID_PARAM6_Y = mavlink.MAV_MISSION_INVALID_PARAM6_Y
+    INVALID_PARAM7 = mavlink.MAV_MISSION_INVALID_PARAM7
+    INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
+    DENIED = mavlink.MAV_MISSION_DENIED
+    OPERATION_CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
+    TIMEOUT = 256
+    """no answer after every retry"""
+    PROTOCOL_ERROR = 257
+    """the vehicle broke the protocol"""
+
+    @classmethod
+    def from_ack(cls, code: int) -> MissionResult:
+        """The member for a MISSION_ACK ``type``; ERROR for a code this dialect does not know."""
+        try:
+            return cls(code)
+        except ValueError:
+            return cls.ERROR
+
+
+class MissionError(Exception):
+    """A mission call that failed: :attr:`result` says how, the message says why in words."""
+
+    def __init__(self, result: MissionResult, message: str, statustext: str | None = None):
+        super().__init__(message)
+        self.result = result
+        """how the call ended (a refusal's MAV_MISSION_RESULT, TIMEOUT or PROTOCOL_ERROR)"""
+        self.message = message
+        """what went wrong, with the vehicle's STATUSTEXT when it sent one"""
+        self.statustext = statustext
+        """the vehicle's STATUSTEXT about the refusal, None if none arrived"""
+
+
+def mavlink2_connection(device: str, source_system: int = 255,
+                        source_component: int = mavlink.MAV_COMP_ID_MISSIONPLANNER, **kwargs):
+    """``mavutil.mavlink_connection(device, ...)`` speaking MAVLink 2 (common dialect) from the start.
+
+    mavutil starts in MAVLink 1 unless the process environment says otherwise, and switches the
+    whole process when it first sees a MAVLink 2 packet; this gives the one connection a MAVLink 2
+    encoder and parser instead (``device`` as mavutil takes it, e.g. ``udpout:127.0.0.1:14550``).
+    """
+    conn = mavutil.mavlink_connection(device, source_system=source_system, source_component=source_component, **kwargs)
+    conn.mav = mavlink.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
+    conn.mav.robust_parsing = True
+    conn.WIRE_PROTOCOL_VERSION = "2.0"
+    conn.first_byte = False  # no automatic protocol switch
+    return conn
+
+
+class _Texts:
+    """STATUSTEXTs of severity warning or worse from the vehicle, reassembled from MAVLink 2 chunks."""
+
+    def __init__(self) -> None:
+        self._order: list[int] = []
+        self._chunks: dict[int, dict[int, str]] = {}
+        self._single: dict[int, str] = {}
+        self._n = 0
+
+    def add(self, msg) -> None:
+        if msg.severity > mavlink.MAV_SEVERITY_WARNING:
+            return
+        self._n += 1
+        if getattr(msg, "id", 0) == 0:
+            self._single[self._n] = msg.text
+            self._order.append(self._n)
+            return
+        key = -int(msg.id)  # chunked texts are keyed by their id, negative to stay apart from singles
+        if key not in self._chunks:
+            self._chunks[key] = {}
+        else:
+            self._order.remove(key)
+        self._chunks[key][int(msg.chunk_seq)] = msg.text
+        self._order.append(key)
+
+    def latest(self) -> str | None:
+        """the text that arrived last (chunks in order; a missing chunk shows as '...'), None if none"""
+        if not self._order:
+            return None
+        key = self._order[-1]
+        if key > 0:
+            return self._single[key]
+        chunks = self._chunks[key]
+        parts = []
+        for i in range(max(chunks) + 1):
+            parts.append(chunks.get(i, "..."))
+        return "".join(parts)
+
+
+_DONE = object()
+
+
+class MissionClient:
+    """Mission transactions with the vehicle ``target_system``/``target_component`` over ``conn``.
+
+    ``timeout_s`` [s] and ``retries`` as in the spec (1.5 s, 5); ``clock`` gives seconds for the
+    deadlines (monotonic).
+    """
+
+    def __init__(self, conn, target_system: int = 1, target_component: int = 1, timeout_s: float = 1.5,
+                 retries: int = 5, *, clock: Callable[[], float] = time.monotonic):
+        if not timeout_s > 0.0 or retries < 0:
+            raise ValueError("timeout_s must be > 0 and retries >= 0")
+        self.conn = conn
+        self.target_system = target_system
+        self.target_component = target_component
+        self.timeout_s = float(timeout_s)
+        self.retries = int(retries)
+        self._clock = clock
+        self._texts = _Texts()
+
+    # --- the calls --------------------------------------------------------------------------------------------------
+
+    def upload(self, items: Iterable[MissionItem], progress: Progress | None = None) -> None:
+        """Replace the vehicle's mission with ``items`` (numbered 0..n-1; none: clear). Raises :class:`MissionError`."""
+        items = tuple(items)
+        for i, it in enumerate(items):
+            if it.seq != i:
+                raise ValueError(f"item {i} has sequence number {it.seq}; items must be numbered 0..n-1")
+        n = len(items)
+        state = {"requested": -1, "sent_last": n == 0}
+
+        def step(msg):
+            kind = msg.get_type()
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                if getattr(msg, "mission_type", _MISSION) != _MISSION or not 0 <= msg.seq < n:
+                    return None
+                if msg.seq > state["requested"]:
+                    state["requested"] = msg.seq
+                    if progress is not None:
+                        progress(msg.seq, n)
+                state["sent_last"] = state["sent_last"] or msg.seq == n - 1
+                return items[msg.seq].to_message(self.target_system, self.target_component)
+            if kind == "MISSION_ACK" and getattr(msg, "mission_type", _MISSION) == _MISSION:
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    self._refused(msg, "mission upload")
+                return _DONE if state["sent_last"] else None
+            return None
+
+        def waiting() -> str:
+            if state["sent_last"]:
+                return "the acknowledgement of the last item"
+            return f"a request for item {state['requested'] + 1} of {n}"
+
+        self._exchange(mavlink.MAVLink_mission_count_message(self.target_system, self.target_component, n, _MISSION),
+                       step, "mission upload", waiting)
+        if progress is not None:
+            progress(n, n)
+
+    def download(self, progress: Progress | None = None) -> list[MissionItem]:
+        """The vehicle's mission, item by item. Raises :class:`MissionError`."""
+        state: dict[str, int | None] = {"count": None}
+        items: list[MissionItem] = []
+
+        def finish():
+            self._send(mavlink.MAVLink_mission_ack_message(self.target_system, self.target_component,
+                                                           mavlink.MAV_MISSION_ACCEPTED, _MISSION))
+            return _DONE
+
+        def step(msg):
+            kind = msg.get_type()
+            mission_type = getattr(msg, "mission_type", _MISSION)
+            if kind == "MISSION_ACK":
+                if mission_type == _MISSION and msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    self._refused(msg, "mission download")
+                return None
+            if mission_type != _MISSION:
+                return None
+            if kind == "MISSION_COUNT":
+                if state["count"] is None:
+                    state["count"] = msg.count
+                    if progress is not None:
+                        progress(0, msg.count)
+                    return finish() if msg.count == 0 else self._request(0)
+                if msg.count != state["count"]:
+                    raise MissionError(MissionResult.PROTOCOL_ERROR,
+                                       f"Vehicle {self._who}: the mission download announced {state['count']} items, "
+                                       f"then {msg.count}.")
+                return None
+            if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and state["count"] is not None:
+                if msg.seq != len(items):
+                    return None  # a duplicate or out of order: only a timeout re-requests
+                items.append(MissionItem.from_message(msg))
+                if progress is not None:
+                    progress(len(items), state["count"])
+                return finish() if len(items) == state["count"] else self._request(len(items))
+            return None
+
+        def waiting() -> str:
+            if state["count"] is None:
+                return "the item count"
+            return f"item {len(items)} of {state['count']}"
+
+        self._exchange(mavlink.MAVLink_mission_request_list_message(self.target_system, self.target_component,
+                                                                    _MISSION),
+                       step, "mission download", waiting)
+        return list(items)
+
+    def clear(self) -> None:
+        """Clear the vehicle's mission (MISSION_CLEAR_ALL). Raises :class:`MissionError`."""
+
+        def step(msg):
+            if msg.get_type() == "MISSION_ACK" and getattr(msg, "mission_type", _MISSION) == _MISSION:
+                if msg.type != mavlink.MAV_MISSION_ACCEPTED:
+                    self._refused(msg, "mission clear")
+                return _DONE
+            return None
+
+        self._exchange(mavlink.MAVLink_mission_clear_all_message(self.target_system, self.target_component, _MISSION),
+                       step, "mission clear", lambda: "the acknowledgement")
+
+    def set_current(self, seq: int) -> None:
+        """Make item ``seq`` the vehicle's current item (MISSION_SET_CURRENT). Raises :class:`MissionError`."""
+
+        def step(msg):
+            if msg.get_type() != "MISSION_CURRENT":
+                return None
+            if msg.seq == seq:
+                return _DONE
+            text = self._texts.latest()
+            if text is not None:
+                raise MissionError(MissionResult.INVALID_SEQUENCE,
+                                   f"Vehicle {self._who} refused to make item {seq} current: {text}", text)
+            return None
+
+        self._exchange(mavlink.MAVLink_mission_set_current_message(self.target_system, self.target_component, seq),
+                       step, "set current item", lambda: f"MISSION_CURRENT with item {seq}")
+
+    # --- machinery --------------------------------------------------------------------------------------------------
+
+    @property
+    def _who(self) -> str:
+        return f"{self.target_system}/{self.target_component}"
+
+    def _send(self, msg) -> None:
+        self.conn.mav.send(msg)
+
+    def _request(self, seq: int):
+        return mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component, seq, _MISSION)
+
+    def _addressed_to_us(self, msg) -> bool:
+        mav = self.conn.mav
+        for field, own in (("target_system", getattr(mav, "srcSystem", None)),
+                           ("target_component", getattr(mav, "srcComponent", None))):
+            target = getattr(msg, field, None)
+            if target is not None and own is not None and target not in (0, own):
+                return False
+        return True
+
+    def _recv(self, deadline_s: float):
+        """The next message from the vehicle addressed to us, before ``deadline_s``; None on timeout.
+
+        A STATUSTEXT is also collected (:meth:`_Texts.add`) before it is returned.
+        """
+        while True:
+            remaining = deadline_s - self._clock()
+            if remaining <= 0.0:
+                return None
+            msg = self.conn.recv_match(type=_RECEIVED, blocking=True, timeout=remaining)
+            if msg is None:
+                return None
+            if (msg.get_srcSystem(), msg.get_srcComponent()) != (self.target_system, self.target_component):
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                self._texts.add(msg)
+                return msg
+            if self._addressed_to_us(msg):
+                return msg
+
+    def _exchange(self, first, step: Callable, operation: str, waiting: Callable[[], str]) -> None:
+        """Send ``first``, then feed each message to ``step`` until it returns _DONE; a message it returns is sent
+        (the next request or item) and restarts the timeout; a timeout re-sends the last message sent."""
+        self._texts = _Texts()
+        last = first
+        self._send(last)
+        tries = 1
+        deadline_s = self._clock() + self.timeout_s
+        while True:
+            msg = self._recv(deadline_s)
+            if msg is None:
+                if tries > self.retries:
+                    raise MissionError(MissionResult.TIMEOUT,
+                                       f"No answer from vehicle {self._who} in the {operation}: waited for "
+                                       f"{waiting()} {tries} times {self.timeout_s:g} s.")
+                self._send(last)
+                tries += 1
+                deadline_s = self._clock() + self.timeout_s
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                continue
+            reply = step(msg)
+            if reply is _DONE:
+                return
+            if reply is not None:
+                last = reply
+                self._send(last)
+                tries = 1
+                deadline_s = self._clock() + self.timeout_s
+
+    def _refused(self, ack, operation: str) -> None:
+        """Raise the MissionError of an error MISSION_ACK, with the vehicle's STATUSTEXT (waiting briefly for it)."""
+        text = self._texts.latest()
+        deadline_s = self._clock() + min(self.timeout_s, TEXT_GRACE_S)
+        while text is None and self._recv(deadline_s) is not None:
+            text = self._texts.latest()
+        result = MissionResult.from_ack(ack.type)
+        name = mavlink.enums["MAV_MISSION_RESULT"].get(ack.type)
+        message = f"Vehicle {self._who} refused the {operation}: {name.name if name else ack.type}"
+        raise MissionError(result, f"{message}: {text}" if text else f"{message}.", text)

@@ -1,0 +1,426 @@
+"""The vehicle end of the mission protocol, driven with MAVLink 2 messages and made-up times."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection
+from flightstack.mission.protocol import MissionServer
+
+GCS = (255, 190)
+OTHER = (250, 191)
+LAT_E7, LON_E7 = 473977420, 85455940
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+
+
+def wp(seq: int, z: float = 10.0, **kw) -> MissionItem:
+    return MissionItem(seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT,
+                       x=LAT_E7 + 100 * seq, y=LON_E7, z=z, param4=math.nan, **kw)
+
+
+ITEMS = tuple(wp(i, 10.0 + i) for i in range(4))
+
+
+def wire(msg, src=GCS):
+    """``msg`` as the vehicle receives it: MAVLink 2 bytes from ``src`` (system, component), parsed."""
+    (parsed,) = mavlink.MAVLink(None).parse_buffer(msg.pack(mavlink.MAVLink(None, srcSystem=src[0],
+                                                                            srcComponent=src[1])))
+    return parsed
+
+
+def types(out) -> list[str]:
+    return [m.get_type() for m in out]
+
+
+def ack_of(out):
+    (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
+    return ack
+
+
+def text_of(out) -> str:
+    return "".join(m.text for m in out if m.get_type() == "STATUSTEXT")
+
+
+class Gcs:
+    """A ground station talking to ``server`` as ``src``; each call returns what the server answered."""
+
+    def __init__(self, server: MissionServer, src=GCS):
+        self.server, self.src = server, src
+
+    def send(self, msg, now_s: float = 0.0) -> list:
+        return self.server.handle(wire(msg, self.src), now_s)
+
+    def count(self, n: int, now_s: float = 0.0, mission_type: int = MISSION, target=(1, 1)) -> list:
+        return self.send(mavlink.MAVLink_mission_count_message(*target, n, mission_type), now_s)
+
+    def item(self, item: MissionItem, now_s: float = 0.0) -> list:
+        return self.send(item.to_message(1, 1), now_s)
+
+    def request_list(self, now_s: float = 0.0, mission_type: int = MISSION) -> list:
+        return self.send(mavlink.MAVLink_mission_request_list_message(1, 1, mission_type), now_s)
+
+    def request(self, seq: int, now_s: float = 0.0, deprecated: bool = False) -> list:
+        cls = mavlink.MAVLink_mission_request_message if deprecated else mavlink.MAVLink_mission_request_int_message
+        return self.send(cls(1, 1, seq, MISSION), now_s)
+
+    def ack(self, result: int = mavlink.MAV_MISSION_ACCEPTED, now_s: float = 0.0) -> list:
+        return self.send(mavlink.MAVLink_mission_ack_message(1, 1, result, MISSION), now_s)
+
+    def upload(self, items, now_s: float = 0.0) -> list:
+        out = self.count(len(items), now_s)
+        for it in items:
+            assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == it.seq
+            out = self.item(it, now_s)
+        return out
+
+
+@pytest.fixture
+def server() -> MissionServer:
+    return MissionServer(1, 1)
+
+
+def accepted(server: MissionServer, items=ITEMS) -> MissionServer:
+    out = Gcs(server).upload(items)
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED
+    return server
+
+
+# --- upload ----------------------------------------------------------------------------------------------------------
+
+@pytest.mark.timeout(10)
+def test_upload_requests_each_item_in_order_then_accepts(server):
+    g = Gcs(server)
+    out = g.count(len(ITEMS))
+    assert types(out) == ["MISSION_REQUEST_INT"]
+    assert (out[0].seq, out[0].target_system, out[0].target_component, out[0].mission_type) == (0, 255, 190, MISSION)
+    assert server.busy and server.partner == GCS and server.mission == ()
+    for it in ITEMS[:-1]:
+        out = g.item(it)
+        assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == it.seq + 1
+    out = g.item(ITEMS[-1])
+    assert types(out) == ["MISSION_ACK", "MISSION_CURRENT"]
+    assert (out[0].type, out[0].target_system, out[0].target_component) == (mavlink.MAV_MISSION_ACCEPTED, 255, 190)
+    assert (out[1].seq, out[1].total, out[1].mission_state) == (0, 4, mavlink.MISSION_STATE_NOT_STARTED)
+    assert server.mission == ITEMS and server.version == 1 and not server.busy
+
+
+@pytest.mark.timeout(10)
+def test_deprecated_mission_item_upload_is_converted(server):
+    g = Gcs(server)
+    g.count(1)
+    out = g.send(mavlink.MAVLink_mission_item_message(1, 1, 0, mavlink.MAV_FRAME_LOCAL_ENU,
+                                                      mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 1.5, -2.25, 3.0))
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED
+    assert (server.mission[0].x, server.mission[0].y, server.mission[0].z) == (15000, -22500, 3.0)
+
+
+@pytest.mark.timeout(10)
+def test_duplicate_and_out_of_order_items_are_ignored_without_a_re_request(server):
+    g = Gcs(server)
+    g.count(3, now_s=0.0)
+    assert g.item(ITEMS[0], 0.1)[0].seq == 1
+    assert g.item(ITEMS[0], 0.2) == []  # duplicate of a stored item
+    assert g.item(ITEMS[2], 0.3) == []  # out of order
+    assert server.poll(1.5) == []  # 1.4 s after the last request: not yet
+    out = server.poll(1.6)
+    assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1  # only the timeout re-requests
+    g.item(ITEMS[1], 1.7)
+    out = g.item(ITEMS[2], 1.8)
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED and server.mission == ITEMS[:3]
+
+
+@pytest.mark.timeout(10)
+def test_upload_timeout_retries_five_times_then_gives_up_keeping_the_old_mission(server):
+    accepted(server)
+    g = Gcs(server)
+    g.count(2, now_s=10.0)
+    g.item(wp(0), now_s=10.5)  # restarts the timer for the request of item 1
+    times = [12.0 + 1.5 * k for k in range(5)]
+    for t in times:
+        assert server.poll(t - 0.01) == []
+        out = server.poll(t)
+        assert types(out) == ["MISSION_REQUEST_INT"] and (out[0].seq, out[0].target_system) == (1, 255)
+    assert server.poll(times[-1] + 1.49) == []
+    out = server.poll(times[-1] + 1.5)
+    assert types(out)[-1] == "MISSION_ACK" and set(types(out)[:-1]) == {"STATUSTEXT"}
+    assert ack_of(out).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert text_of(out) == "Mission upload timed out at item 1 of 2; old mission kept."
+    assert all(m.severity == mavlink.MAV_SEVERITY_ERROR for m in out if m.get_type() == "STATUSTEXT")
+    assert server.mission == ITEMS and server.version == 1 and not server.busy
+    assert server.poll(100.0) == []
+
+
+@pytest.mark.timeout(10)
+def test_each_stored_item_resets_the_retries(server):
+    g = Gcs(server)
+    g.count(3, now_s=0.0)
+    for t in (1.5, 3.0, 4.5, 6.0):
+        assert types(server.poll(t)) == ["MISSION_REQUEST_INT"]
+    g.item(ITEMS[0], 6.5)
+    for t in (8.0, 9.5, 11.0, 12.5, 14.0):  # five more re-sends of the request for item 1
+        out = server.poll(t)
+        assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1
+    assert ack_of(server.poll(15.5)).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+
+
+@pytest.mark.timeout(10)
+def test_lost_final_ack_is_answered_again(server):
+    g = Gcs(server)
+    first = g.upload(ITEMS, now_s=0.0)
+    again = g.item(ITEMS[-1], now_s=1.5)  # the ground station re-sends its last item
+    assert types(again) == ["MISSION_ACK"] and again[0].type == mavlink.MAV_MISSION_ACCEPTED
+    assert ack_of(first).type == again[0].type and server.version == 1
+    assert g.item(ITEMS[1], now_s=1.6) == []  # only the last item gets it
+    assert g.item(ITEMS[-1], now_s=20.0) == []  # after the retry window: forgotten
+
+
+@pytest.mark.timeout(10)
+def test_same_partner_restarts_the_upload(server):
+    g = Gcs(server)
+    g.count(4)
+    g.item(ITEMS[0])
+    out = g.count(2)
+    assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 0
+    g.item(ITEMS[0])
+    assert ack_of(g.item(ITEMS[1])).type == mavlink.MAV_MISSION_ACCEPTED
+    assert server.mission == ITEMS[:2]
+
+
+@pytest.mark.timeout(10)
+def test_a_second_partner_is_denied_and_the_first_goes_on(server):
+    g, other = Gcs(server), Gcs(server, OTHER)
+    g.count(2)
+    for attempt in (lambda: other.count(3), other.request_list, lambda: other.request(0),
+                    lambda: other.send(mavlink.MAVLink_mission_clear_all_message(1, 1, MISSION)),
+                    lambda: other.send(mavlink.MAVLink_mission_clear_all_message(1, 1, mavlink.MAV_MISSION_TYPE_ALL))):
+        out = attempt()
+        ack = ack_of(out)
+        assert (ack.type, ack.target_system, ack.target_component) == (mavlink.MAV_MISSION_DENIED, *OTHER)
+        assert text_of(out) == "Mission upload busy with 255/190; try later."
+        assert {m.severity for m in out if m.get_type() == "STATUSTEXT"} == {mavlink.MAV_SEVERITY_WARNING}
+    assert other.item(ITEMS[0]) == []  # items of a non-partner: ignored
+    assert server.partner == GCS
+    g.item(ITEMS[0])
+    assert ack_of(g.item(ITEMS[1])).type == mavlink.MAV_MISSION_ACCEPTED
+    assert server.mission == ITEMS[:2]
+    assert types(other.count(1)) == ["MISSION_REQUEST_INT"]  # free again
+
+
+@pytest.mark.timeout(10)
+def test_refusals_keep_the_previous_mission(server):
+    accepted(server)
+    g = Gcs(server)
+    g.count(2)
+    g.item(wp(0))
+    out = g.item(wp(1, z=500.0))
+    assert types(out)[-1] == "MISSION_ACK" and ack_of(out).type == mavlink.MAV_MISSION_INVALID_PARAM7
+    assert "Item 1" in text_of(out) and "altitude 500 m" in text_of(out)
+    out = g.upload([MissionItem(0, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_NAV_WAYPOINT, x=LAT_E7, y=LON_E7)])
+    assert ack_of(out).type == mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+    out = g.count(501)
+    assert ack_of(out).type == mavlink.MAV_MISSION_NO_SPACE
+    assert text_of(out) == "Mission too big: 501 items, at most 500."
+    assert server.mission == ITEMS and server.version == 1
+    assert server.last_rejection.result == mavlink.MAV_MISSION_NO_SPACE
+
+
+@pytest.mark.timeout(10)
+def test_the_check_callback_refuses_and_sees_the_whole_mission():
+    seen = []
+
+    def check(mission):
+        seen.append(mission)
+        if len(mission) > 2:
+            return MissionRejection(mavlink.MAV_MISSION_INVALID, 2, "Item 2: the turn needs 9.1 m/s^2, more than 6.")
+        return None
+
+    server = MissionServer(1, 1, check=check)
+    out = Gcs(server).upload(ITEMS)
+    assert ack_of(out).type == mavlink.MAV_MISSION_INVALID
+    assert text_of(out) == "Item 2: the turn needs 9.1 m/s^2, more than 6."
+    assert seen == [ITEMS] and server.mission == () and server.version == 0
+    assert ack_of(Gcs(server).upload(ITEMS[:2])).type == mavlink.MAV_MISSION_ACCEPTED
+    assert seen[-1] == ITEMS[:2] and server.mission == ITEMS[:2]
+    structural = Gcs(server).upload([wp(0, z=-5.0)])  # refused before the check is asked
+    assert ack_of(structural).type == mavlink.MAV_MISSION_INVALID_PARAM7 and len(seen) == 2
+
+
+@pytest.mark.timeout(10)
+def test_long_texts_go_in_chunks():
+    reason = "The planned trajectory leaves the rotor-speed band between items 3 and 4; slow down there."  # 91
+    for text in (reason, reason[:50] * 2):  # 91 characters; exactly 100: an empty chunk ends it
+        server = MissionServer(1, 1, check=lambda m, text=text: MissionRejection(mavlink.MAV_MISSION_INVALID, 3,
+                                                                                 text))
+        out = Gcs(server).upload(ITEMS)
+        chunks = [m for m in out if m.get_type() == "STATUSTEXT"]
+        assert len(chunks) == (2 if text is reason else 3)
+        assert len({c.id for c in chunks}) == 1 and chunks[0].id != 0
+        assert [c.chunk_seq for c in chunks] == list(range(len(chunks)))
+        assert "".join(c.text for c in chunks) == text and len(chunks[-1].text) < 50
+    short = [m for m in Gcs(MissionServer(1, 1, limits=MissionLimits(max_items=1))).count(2)
+             if m.get_type() == "STATUSTEXT"]
+    assert len(short) == 1 and short[0].id == 0
+
+
+@pytest.mark.timeout(10)
+def test_unsupported_mission_types_and_addressing(server):
+    g = Gcs(server)
+    out = g.count(3, mission_type=FENCE)
+    assert (ack_of(out).type, ack_of(out).mission_type) == (mavlink.MAV_MISSION_UNSUPPORTED, FENCE)
+    assert text_of(out) == "MAV_MISSION_TYPE_FENCE is not supported."
+    assert ack_of(g.request_list(mission_type=mavlink.MAV_MISSION_TYPE_RALLY)).type == mavlink.MAV_MISSION_UNSUPPORTED
+    assert not server.busy
+    assert g.count(3, target=(2, 1)) == [] and g.count(3, target=(1, 2)) == []  # another vehicle or component
+    assert types(g.count(3, target=(0, 0))) == ["MISSION_REQUEST_INT"]  # broadcast
+    assert server.handle(wire(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)), 0.0) == []
+
+
+@pytest.mark.timeout(10)
+def test_cancel_ack_ends_an_upload_other_acks_do_not(server):
+    g = Gcs(server)
+    g.count(2)
+    assert g.ack(mavlink.MAV_MISSION_ACCEPTED) == [] and server.busy  # a stale ACK
+    assert g.ack(mavlink.MAV_MISSION_OPERATION_CANCELLED) == [] and not server.busy
+    assert g.item(ITEMS[0]) == []
+
+
+# --- download --------------------------------------------------------------------------------------------------------
+
+@pytest.mark.timeout(10)
+def test_download_gives_every_item_and_ends_on_ack(server):
+    accepted(server)
+    g = Gcs(server)
+    out = g.request_list()
+    assert types(out) == ["MISSION_COUNT"] and (out[0].count, out[0].target_system) == (4, 255)
+    assert server.busy
+    got = []
+    for seq in (0, 1, 1, 2, 3):  # a repeated request is answered again
+        (msg,) = g.request(seq)
+        assert msg.get_type() == "MISSION_ITEM_INT" and (msg.target_system, msg.target_component) == GCS
+        got.append(MissionItem.from_message(msg))
+    assert [got[0], got[1], got[3], got[4]] == list(ITEMS) and got[2] == ITEMS[1]
+    assert g.ack() == [] and not server.busy
+
+
+@pytest.mark.timeout(10)
+def test_deprecated_request_is_answered_with_mission_item_int(server):
+    accepted(server)
+    g = Gcs(server)
+    g.request_list()
+    (msg,) = g.request(2, deprecated=True)
+    assert msg.get_type() == "MISSION_ITEM_INT" and MissionItem.from_message(msg) == ITEMS[2]
+
+
+@pytest.mark.timeout(10)
+def test_download_of_an_empty_mission_and_bad_requests(server):
+    g = Gcs(server)
+    out = g.request_list()
+    assert types(out) == ["MISSION_COUNT"] and out[0].count == 0 and not server.busy
+    accepted(server)
+    g.request_list()
+    out = g.request(4)
+    assert ack_of(out).type == mavlink.MAV_MISSION_INVALID_SEQUENCE
+    assert text_of(out) == "Item 4 requested; the mission has 4."
+    assert not server.busy
+
+
+@pytest.mark.timeout(10)
+def test_a_forgotten_download_frees_the_server(server):
+    accepted(server)
+    g, other = Gcs(server), Gcs(server, OTHER)
+    g.request_list(now_s=0.0)
+    g.request(0, now_s=1.0)
+    assert ack_of(other.count(1, now_s=9.9)).type == mavlink.MAV_MISSION_DENIED  # 8.9 s after the last request
+    assert types(other.count(1, now_s=10.0)) == ["MISSION_REQUEST_INT"]  # 9 s = 1.5 s * (5 + 1): forgotten
+    late = g.request(1, now_s=10.1)  # the first partner is denied now
+    assert ack_of(late).type == mavlink.MAV_MISSION_DENIED and ack_of(late).target_system == 255
+
+
+@pytest.mark.timeout(10)
+def test_same_partner_may_switch_from_download_to_upload(server):
+    accepted(server)
+    g = Gcs(server)
+    g.request_list()
+    out = g.upload(ITEMS[:1])
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED and server.mission == ITEMS[:1]
+
+
+# --- clear, current item, reached ------------------------------------------------------------------------------------
+
+@pytest.mark.timeout(10)
+def test_clear_all_and_count_zero_clear(server):
+    accepted(server)
+    g = Gcs(server)
+    out = g.send(mavlink.MAVLink_mission_clear_all_message(1, 1, MISSION))
+    assert types(out) == ["MISSION_ACK", "MISSION_CURRENT"] and out[0].type == mavlink.MAV_MISSION_ACCEPTED
+    assert out[1].mission_state == mavlink.MISSION_STATE_NO_MISSION
+    assert server.mission == () and server.version == 2
+    accepted(server)
+    out = g.count(0)
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED and server.mission == () and server.version == 4
+    out = g.send(mavlink.MAVLink_mission_clear_all_message(1, 1, mavlink.MAV_MISSION_TYPE_ALL))
+    assert (ack_of(out).type, ack_of(out).mission_type) == (mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_ALL)
+    assert server.version == 4  # nothing to clear: no new version
+    out = g.send(mavlink.MAVLink_mission_clear_all_message(1, 1, FENCE))
+    assert ack_of(out).type == mavlink.MAV_MISSION_UNSUPPORTED
+
+
+@pytest.mark.timeout(10)
+def test_set_current_from_the_ground_station(server):
+    accepted(server)
+    g = Gcs(server)
+    out = g.send(mavlink.MAVLink_mission_set_current_message(1, 1, 2))
+    assert types(out) == ["MISSION_CURRENT"] and (out[0].seq, out[0].total) == (2, 4)
+    assert server.current_seq == 2
+    out = g.send(mavlink.MAVLink_mission_set_current_message(1, 1, 4))
+    assert types(out) == ["STATUSTEXT", "MISSION_CURRENT"] and out[1].seq == 2
+    assert out[0].severity == mavlink.MAV_SEVERITY_WARNING
+    assert out[0].text == "Cannot make item 4 current: mission has 4."
+    assert server.current_seq == 2
+
+
+@pytest.mark.timeout(10)
+def test_reached_and_set_current_for_the_vehicle(server):
+    with pytest.raises(ValueError):
+        server.reached(0)
+    accepted(server)
+    out = server.reached(0)
+    assert types(out) == ["MISSION_ITEM_REACHED", "MISSION_CURRENT"]
+    assert out[0].seq == 0 and (out[1].seq, out[1].mission_state) == (1, mavlink.MISSION_STATE_ACTIVE)
+    assert types(server.reached(0)) == ["MISSION_ITEM_REACHED"]  # no change: no MISSION_CURRENT
+    out = server.set_current(3)
+    assert types(out) == ["MISSION_CURRENT"] and out[0].seq == 3 and server.current_seq == 3
+    out = server.reached(3)
+    assert types(out) == ["MISSION_ITEM_REACHED", "MISSION_CURRENT"]
+    assert (out[1].seq, out[1].mission_state) == (3, mavlink.MISSION_STATE_COMPLETE)
+    with pytest.raises(ValueError):
+        server.set_current(4)
+    assert server.set_current(1)[0].mission_state == mavlink.MISSION_STATE_ACTIVE
+
+
+@pytest.mark.timeout(10)
+def test_mission_current_stream_at_1_hz(server):
+    (first,) = server.mission_current(0.0)
+    assert first.get_type() == "MISSION_CURRENT" and first.mission_state == mavlink.MISSION_STATE_NO_MISSION
+    assert server.mission_current(0.99) == []
+    accepted(server)
+    server.set_current(1)
+    (second,) = server.mission_current(1.0)
+    assert (second.seq, second.total, second.mission_state) == (1, 4, mavlink.MISSION_STATE_NOT_STARTED)
+    assert server.mission_current(1.5) == [] and len(server.mission_current(2.0)) == 1
+
+
+@pytest.mark.timeout(10)
+def test_messages_build_for_the_wire(server):
+    """Every message the server answers packs as MAVLink 2 (catches a field of the wrong type)."""
+    accepted(server)
+    g = Gcs(server)
+    out = [*g.request_list(), *g.request(0), *g.count(600), *server.reached(0), *server.mission_current(0.0)]
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    parsed = [mavlink.MAVLink(None).parse_buffer(m.pack(enc))[0] for m in out]
+    assert [p.get_type() for p in parsed] == types(out)
+    assert MissionItem.from_message(parsed[1]) == ITEMS[0]
