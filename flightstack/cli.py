@@ -5,7 +5,8 @@
                      [--home LAT,LON,ALT] [--tilt-max DEG] [--rotor-margin F] [--config FILE]
                      [--json] [--plot FILE.png]
 
-    flightstack run (--scenario NAME | --mission FILE) --autostart [--controller NAME] [--planner P]
+    flightstack run [(--scenario NAME | --mission FILE) --autostart] [--gcs LINK ...] [--signing-key K]
+                    [--require-signing] [--controller NAME] [--planner P]
                     [--speed V | --time T] [--sitl HOST:PORT] [--rate HZ] [--delay-comp on|off] [--realtime]
                     [--sensor-timeout S] [--settle S] [--log FILE.csv] [--json]
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import signal
 import sys
 
 from flightstack import __version__
@@ -120,18 +122,41 @@ def _plan(args: argparse.Namespace) -> int:
     return 0 if report.feasible else EXIT_INFEASIBLE
 
 
+def _ground_link(args, vehicle, config):
+    """The MAVLink services to the ground station on the links ``--gcs`` names (None without any)."""
+    from flightstack.link.gcs import DEFAULT_LINKS, GcsEndpoint, signing_key_from_passphrase
+    from flightstack.link.ground import GroundLink
+    from flightstack.link.parameters import ParameterStore
+
+    links = args.gcs if args.gcs else ([] if args.autostart else list(DEFAULT_LINKS))
+    if not links:
+        if args.signing_key or args.require_signing:
+            raise ValueError("--signing-key and --require-signing need a ground-station link (--gcs)")
+        return None
+    key = signing_key_from_passphrase(args.signing_key) if args.signing_key else None
+    if args.require_signing and key is None:
+        raise ValueError("--require-signing needs --signing-key")
+    return GroundLink(GcsEndpoint(links, signing_key=key, require_signing=args.require_signing), vehicle,
+                      ParameterStore(config))
+
+
 def _run(args: argparse.Namespace) -> int:
     from flightstack.control.pipeline import ControlPipeline
     from flightstack.control.registry import make_controller
     from flightstack.loop import VehicleLoop
-    from flightstack.mission.flight import FlightExecutive
+    from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from flightstack.vehicle import Vehicle
 
-    if not args.autostart:
-        print("flightstack run: without a ground station the mission needs --autostart", file=sys.stderr)
+    source = args.mission or args.scenario
+    if args.autostart and not source:
+        print("flightstack run: --autostart needs --mission FILE or --scenario NAME", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if source and not args.autostart:
+        print("flightstack run: a mission is flown with --autostart; with a ground station, upload it "
+              "(gcs mission upload FILE) instead", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         config = load_config(args.config) if args.config else Config()
@@ -142,38 +167,55 @@ def _run(args: argparse.Namespace) -> int:
         delay_comp = (args.delay_comp == "on") if args.delay_comp is not None else settings.delay_compensation
         sensor_timeout_s = args.sensor_timeout if args.sensor_timeout is not None else settings.sensor_timeout_s
         flight = config.flight if args.settle is None else dataclasses.replace(config.flight, settle_s=args.settle)
-        req = flight_request(args.mission or args.scenario, args.planner or settings.planner or None, args.time,
-                             args.speed)
-        planned = plan(req.planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
-                       yaws_rad=req.waypoints.yaws)
+        planner_name = args.planner or settings.planner or "spline"
         host, port = args.sitl.rsplit(":", 1)
         rates = settings.rates(rate_hz)
         controller = make_controller(controller_name, params, rate_hz)
         pipeline = ControlPipeline(controller, delay_compensation=delay_comp)
-        mission = planned.trajectory
-        executive = FlightExecutive(mission, pipeline.table(mission), pipeline.table, pipeline.period_usec, flight,
-                                    airborne=args.airborne)
-        # in the air the flight ends after the hover at the end; from the ground it ends at touchdown
-        end_s = mission.duration + flight.settle_s if args.airborne else None
+        end_s, mission = None, None
+        if source:
+            req = flight_request(source, args.planner or settings.planner or None, args.time, args.speed)
+            planner_name = req.planner
+            planned = plan(req.planner, req.waypoints.positions, params, time_s=req.time_s,
+                           speed_m_s=req.speed_m_s, yaws_rad=req.waypoints.yaws)
+            mission = single_leg_mission(planned.trajectory, req.waypoints.positions)
+            # in the air the flight ends after the hover at the end; from the ground it ends at touchdown
+            end_s = planned.trajectory.duration + flight.settle_s if args.airborne else None
+        executive = FlightExecutive(pipeline.table, pipeline.period_usec, flight, mission=mission,
+                                    autostart=args.autostart, airborne=args.airborne)
         if args.duration is not None:
             if not args.duration > 0:
                 raise ValueError(f"--duration must be positive, got {args.duration:g}")
             end_s = args.duration
-        loop = VehicleLoop(Vehicle(pipeline, executive), sitl=(host, int(port)), sensor_timeout_s=sensor_timeout_s,
+        vehicle = Vehicle(pipeline, executive)
+        # the flags win over the file, and the parameters start from what is in effect
+        effective = dataclasses.replace(config, flight=flight, loop=dataclasses.replace(
+            settings, controller=controller_name, rate_hz=rate_hz, delay_compensation=delay_comp,
+            sensor_timeout_s=sensor_timeout_s, planner=planner_name if args.planner else settings.planner))
+        ground = _ground_link(args, vehicle, effective)
+        loop = VehicleLoop(vehicle, sitl=(host, int(port)), sensor_timeout_s=sensor_timeout_s,
                            end_s=end_s, log_path=args.log, realtime=args.realtime, verbose=not args.json, rates=rates,
-                           end_reason="duration reached" if args.duration is not None else "mission complete")
+                           end_reason="duration reached" if args.duration is not None else "mission complete",
+                           ground=ground)
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         print(f"flightstack run: plan refused: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
     except (ParamError, WaypointFileError, ValueError, OSError) as exc:
         print(f"flightstack run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+    def stop(signum, _frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGTERM, stop)
     try:
         summary = loop.run()
     finally:
         loop.close()
+        if ground is not None:
+            ground.endpoint.close()
     out = {"status": summary.status, "reason": summary.reason, "controller": controller_name, "rate_hz": rate_hz,
-           "planner": req.planner, "delay_compensation": delay_comp, "ticks": summary.ticks, "flown_s": summary.flown_s,
+           "planner": planner_name, "delay_compensation": delay_comp, "ticks": summary.ticks, "flown_s": summary.flown_s,
            "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
            "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s, "timing": summary.timing,
            "dropped_samples": summary.dropped,
@@ -225,10 +267,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_plan)
 
     p = sub.add_parser("run", help="the vehicle process: fly a mission against `sitl serve` over MAVLink HIL")
-    what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--scenario", help="spiral or linear63")
-    what.add_argument("--mission", metavar="FILE", help="a QGC WPL 110 waypoint file (local frames)")
-    p.add_argument("--autostart", action="store_true", help="arm and fly at once (no ground station)")
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--scenario", help="with --autostart: spiral or linear63")
+    what.add_argument("--mission", metavar="FILE", help="with --autostart: a QGC WPL 110 waypoint file (local frames)")
+    p.add_argument("--autostart", action="store_true",
+                   help="arm and fly the mission at once; without it the vehicle waits for a ground station")
+    p.add_argument("--gcs", action="append", metavar="LINK",
+                   help="a ground-station link, udp:HOST:PORT or serial:DEVICE:BAUD (repeatable; default without "
+                        "--autostart: udp:127.0.0.1:14550 and udp:127.0.0.1:14540; with it: none)")
+    p.add_argument("--signing-key", metavar="PASSPHRASE", help="MAVLink 2 signing: the key is sha256(PASSPHRASE)")
+    p.add_argument("--require-signing", action="store_true",
+                   help="reject unsigned and wrongly signed messages (needs --signing-key)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the config's [loop], else successive")
     p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
                    help="default: the config's, else the scenario's own, else spline")

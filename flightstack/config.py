@@ -30,6 +30,7 @@ from flightstack.params import ParamError, VehicleParams, params_from_mapping, r
 from flightstack.rates import RateTable
 
 CONTROLLER_NAMES = ("successive", "lqg", "feedback_lin", "geometric")
+GCS_ACTIONS = ("continue", "hold", "land")
 PLANNER_NAMES = ("", "spline", "linear", "minsnap")
 
 
@@ -49,6 +50,15 @@ class LoopSettings:
     """no sensor sample for this long is the sensor-loss failsafe"""
     progress_hz: float = 1.0
     """progress line on stderr (0: none); must divide rate_hz"""
+    gcs_timeout_s: float = 5.0
+    """no ground-station heartbeat for this long, after one was heard: the GCS-loss failsafe"""
+    gcs_action: str = "hold"
+    """what a flying vehicle does when the ground station is lost: continue, hold or land"""
+    origin_lat_deg: float = 47.397742
+    """the local frame's origin (world ENU 0, 0, 0), geodetic: latitude [deg] (PX4's SITL default)"""
+    origin_lon_deg: float = 8.545594
+    origin_alt_m: float = 488.0
+    """[m] above mean sea level"""
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_NAMES:
@@ -57,14 +67,24 @@ class LoopSettings:
         if self.planner not in PLANNER_NAMES:
             raise ParamError(f"must be one of spline, linear, minsnap or \"\", got {self.planner!r}",
                              field_name="planner")
-        for name in ("rate_hz", "sensor_timeout_s"):
+        for name in ("rate_hz", "sensor_timeout_s", "gcs_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParamError(f"must be positive, got {value!r}", field_name=name)
+        if self.gcs_action not in GCS_ACTIONS:
+            raise ParamError(f"must be one of {', '.join(GCS_ACTIONS)}, got {self.gcs_action!r}", field_name="gcs_action")
+        for name, bound in (("origin_lat_deg", 90.0), ("origin_lon_deg", 180.0), ("origin_alt_m", 1e4)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and abs(value) <= bound):
+                raise ParamError(f"must be within +-{bound:g}, got {value!r}", field_name=name)
         try:
             self.rates()
         except ValueError as exc:
             raise ParamError(str(exc), field_name="progress_hz") from None
+
+    @property
+    def origin_lla(self) -> tuple[float, float, float]:
+        return (self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
 
     def rates(self, rate_hz: float | None = None) -> RateTable:
         """The loop's rates table (``flightstack/rates.py``) at ``rate_hz`` (default: this one's)."""

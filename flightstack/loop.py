@@ -38,6 +38,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.control.pipeline import StageTimes
+from flightstack.estimation.direct import state_from_measurement
+from flightstack.link.ground import GroundLink
 from flightstack.link.hil import actuator_message, new_link, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.mission.commander import Mode
@@ -78,7 +80,7 @@ class VehicleLoop:
     def __init__(self, vehicle: Vehicle, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
                  sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None,
                  realtime: bool = False, verbose: bool = False, end_reason: str = "mission complete",
-                 rates: RateTable | None = None):
+                 rates: RateTable | None = None, ground: GroundLink | None = None):
         self.vehicle = vehicle
         self.sitl = sitl
         self.sensor_timeout_s = sensor_timeout_s
@@ -98,6 +100,9 @@ class VehicleLoop:
         self.dropped = 0
         self.events: list[tuple[int, str]] = []
         self._decode_ns = 0
+        self._t_usec = 0
+        self.ground = ground
+        """the MAVLink services to the ground station (link/ground.py), or None"""
 
     def close(self) -> None:
         self.endpoint.close()
@@ -163,15 +168,30 @@ class VehicleLoop:
                 self._heartbeat(mavlink.MAV_STATE_STANDBY)
 
     def run(self) -> RunSummary:
-        v, p = self.vehicle, self.vehicle.pipeline
+        p = self.vehicle.pipeline
         pending: dict = {}
-        errors, compute, ticks, t_usec, said = [], [], 0, 0, None
+        errors, compute = [], []
         wall0 = time.monotonic()
         self._heartbeat(mavlink.MAV_STATE_STANDBY)
-        status, reason = 0, self.end_reason
         sched = DeadlineScheduler(p.controller.rate_hz) if self.realtime else None
         stages = p.stage_times = StageTimes()
         samples = self._samples(pending, sched)
+        try:
+            status, reason, ticks, t_usec = self._ticks(samples, pending, sched, stages, errors, compute)
+        except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM made one by the command line
+            status, reason = 0, f"stopped ({exc or 'SIGINT'})"
+            ticks, t_usec = len(compute), self._t_usec
+        self._heartbeat(mavlink.MAV_STATE_POWEROFF)
+        err = np.array(errors) if errors else np.array([np.nan])
+        comp = np.array(compute) if compute else np.array([np.nan])
+        return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
+                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason,
+                          sched.stats.summary() if sched is not None else {}, self.dropped, list(self.events),
+                          stages.summary())
+
+    def _ticks(self, samples, pending, sched, stages, errors, compute):
+        v = self.vehicle
+        status, reason, ticks, t_usec, said = 0, self.end_reason, 0, 0, None
         while self.end_usec is None or t_usec < self.end_usec:
             m = next(samples)
             if m is None:
@@ -183,16 +203,25 @@ class VehicleLoop:
                 break
             pending["started"] = True
             c0 = time.perf_counter_ns()
+            if self.ground is not None:
+                now_s, measured = time.monotonic(), state_from_measurement(m)
+                self.ground.before_tick(m, measured, now_s)
+            cg = time.perf_counter_ns()
             out = v.tick(m)
             c1 = time.perf_counter_ns()
             msg = actuator_message(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed, lockstep=True)
             self.sock.sendto(msg.pack(self.mav), self.sitl)
             c2 = time.perf_counter_ns()
+            if self.ground is not None:
+                self.ground.after_tick(m, measured, out, now_s)
+            c3 = time.perf_counter_ns()
             stages.add(link=self._decode_ns + c2 - c1)
-            compute.append((self._decode_ns + c2 - c0) / 1e3)
+            if self.ground is not None:
+                stages.add(gcs=cg - c0 + c3 - c2)
+            compute.append((self._decode_ns + c3 - c0) / 1e3)
             if sched is not None:
                 sched.record_compute(compute[-1] * 1e-6)
-            t_usec = m.time_usec
+            t_usec = self._t_usec = m.time_usec
             for tr in out.transitions:
                 self.events.append((t_usec, tr.reason))
                 if self.verbose:
@@ -209,16 +238,10 @@ class VehicleLoop:
                                               *(repr(float(x)) for x in (*ref, *m.pos, *out.rotor_speed)),
                                               str(int(out.saturated)), f"{compute[-1]:.1f}", f"{late:.1f}"]))
             ticks += 1
-            if v.executive.finished:
+            if v.executive.finished and v.executive.autostart:
                 reason = "landed and disarmed"
                 break
             if v.executive.prearm not in (None, said):
                 said = v.executive.prearm
                 print(f"flightstack run: {said}; not arming yet", file=sys.stderr, flush=True)
-        self._heartbeat(mavlink.MAV_STATE_POWEROFF)
-        err = np.array(errors) if errors else np.array([np.nan])
-        comp = np.array(compute) if compute else np.array([np.nan])
-        return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
-                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason,
-                          sched.stats.summary() if sched is not None else {}, self.dropped, list(self.events),
-                          stages.summary())
+        return status, reason, ticks, t_usec

@@ -129,7 +129,7 @@ class ControlPipeline:
 class StageTimes:
     """Wall time per stage of each tick [ns], for ``sitl timing`` and the benchmarks."""
 
-    STAGES = ("estimate", "predict", "reference", "control", "mixer", "link")
+    STAGES = ("estimate", "predict", "reference", "control", "mixer", "link", "gcs")
 
     def __init__(self):
         self.ns: dict[str, list[int]] = {name: [] for name in self.STAGES}

@@ -13,8 +13,9 @@ Modes::
     HOLD      hovering at rest at a point
     MISSION   flying the planned trajectory through the waypoints
     LAND      descending until touchdown is detected
+    RTL       returning to above home, then descending until touchdown
 
-Events are commands (ARM, DISARM, TAKEOFF, START, HOLD, LAND) and conditions the
+Events are commands (ARM, DISARM, TAKEOFF, START, HOLD, LAND, RTL) and conditions the
 executive detects (TAKEOFF_DONE, MISSION_DONE, TOUCHDOWN, SENSOR_LOSS). SENSOR_LOSS
 stops the motors in every mode: without a position the vehicle cannot fly (in SITL the
 failsafe is a motor stop, reported, with a non-zero exit).
@@ -34,11 +35,12 @@ class Mode(Enum):
     HOLD = "hold"
     MISSION = "mission"
     LAND = "land"
+    RTL = "rtl"
 
     @property
     def airborne(self) -> bool:
         """The controller flies the vehicle in this mode (it may still be on the ground at its start or end)."""
-        return self in (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.LAND)
+        return self in (Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.LAND, Mode.RTL)
 
 
 class Event(Enum):
@@ -48,6 +50,7 @@ class Event(Enum):
     START = "start mission"
     HOLD = "hold"
     LAND = "land"
+    RTL = "return to launch"
     TAKEOFF_DONE = "takeoff done"
     MISSION_DONE = "mission done"
     TOUCHDOWN = "touchdown"
@@ -63,13 +66,19 @@ TRANSITIONS = MappingProxyType({
     (M.TAKEOFF, E.TAKEOFF_DONE): M.HOLD,
     (M.TAKEOFF, E.HOLD): M.HOLD,
     (M.TAKEOFF, E.LAND): M.LAND,
+    (M.TAKEOFF, E.RTL): M.RTL,
     (M.HOLD, E.START): M.MISSION,
     (M.HOLD, E.LAND): M.LAND,
+    (M.HOLD, E.RTL): M.RTL,
     (M.MISSION, E.MISSION_DONE): M.HOLD,
     (M.MISSION, E.HOLD): M.HOLD,
     (M.MISSION, E.LAND): M.LAND,
+    (M.MISSION, E.RTL): M.RTL,
     (M.LAND, E.HOLD): M.HOLD,
     (M.LAND, E.TOUCHDOWN): M.DISARMED,
+    (M.RTL, E.HOLD): M.HOLD,
+    (M.RTL, E.LAND): M.LAND,
+    (M.RTL, E.TOUCHDOWN): M.DISARMED,
     **{(mode, E.SENSOR_LOSS): M.DISARMED for mode in M},
 })
 """(mode, event) -> the next mode; every pair not listed is refused"""
@@ -91,6 +100,10 @@ def _refusal(mode: Mode, event: Event) -> str:
         return f"already {mode.value}"
     if event in (Event.TAKEOFF, Event.START) and mode is Mode.DISARMED:
         return f"cannot {event.value} while disarmed: arm first"
+    if event in (Event.HOLD, Event.LAND, Event.RTL) and not mode.airborne:
+        return f"cannot {event.value} in {mode.value}: the vehicle is not flying"
+    if event is Event.TAKEOFF and mode.airborne:
+        return f"cannot take off in {mode.value}: the vehicle is flying already"
     return f"{event.value} does not apply in {mode.value}"
 
 

@@ -1,39 +1,41 @@
 """The flight executive: modes, the phases of a flight and the reference the controller follows.
 
 Pure: no I/O and no clock. The vehicle loop calls ``update(state, time_usec)`` once per
-tick with the estimate of the sample it answers; the executive makes the automatic
-transitions of the commander's table (``commander.py``) and the pipeline reads the
-reference at the command's apply time through ``at(time_s)``.
+tick with the state measured at the sample it answers, and ``command(event, ...)`` for a
+command from the ground station; the pipeline reads the reference at the command's apply
+time through ``at(time_s)``. Modes and transitions are the commander's table
+(``commander.py``); the executive decides what each mode flies.
 
-A flight with ``autostart`` (``flightstack run --mission FILE --autostart``)::
+What each mode flies (a phase is a piece of trajectory, or a hold at the last point):
 
-    DISARMED --pre-arm checks pass--> ARMED (home = where the vehicle rests)
-      --START--> TAKEOFF: climb straight up from home to the first waypoint's altitude
-                 (at least ``takeoff_alt_min_m`` above home), then straight to the first
-                 waypoint if it is not right above home
-      --TAKEOFF_DONE--> HOLD --START--> MISSION: the planned trajectory through the waypoints
-      --MISSION_DONE--> HOLD at the last waypoint for ``settle_s``
-      --LAND--> LAND: straight down at ``descent_speed_m_s`` to ``slow_alt_m`` above home, then
-                at ``land_speed_m_s`` towards a point 1 m below the ground
-      --TOUCHDOWN--> DISARMED: the flight is over.
+* ARM: pre-arm checks (at rest and level); home is where the vehicle rests.
+* TAKEOFF: climb straight up from home to the takeoff altitude (the command's, else the
+  mission's NAV_TAKEOFF, else its first waypoint's; at least ``takeoff_alt_min_m``), then
+  HOLD there; a START given on the ground takes off first and then starts the mission.
+* START (MISSION): straight to the mission's first waypoint, then each leg of the planned
+  mission (``semantics.py``: legs, holds, speeds), reporting each waypoint reached within
+  its acceptance radius; at the end HOLD, LAND or RTL as the mission says.
+* HOLD: stop (a smooth brake if the reference is moving, ``trajectory/moves.Stop``), hover.
+* LAND: stop, descend at ``descent_speed_m_s`` to ``slow_alt_m`` above home, then at
+  ``land_speed_m_s`` towards 1 m below the ground, until touchdown is detected; DISARMED.
+* RTL: stop, climb to ``rtl_alt_m`` above home if lower, straight to above home, then LAND.
 
-Each piece is a rest-to-rest move (``trajectory/moves.py``) or the mission trajectory,
-which starts and ends at rest, so the reference is continuous across the joins. A phase
-starts on a tick, and lasts a whole number of periods; after its end the reference rests
-at its last point until the next phase starts (that is also how HOLD holds).
+With ``autostart`` the executive commands itself: ARM as soon as the pre-arm checks pass,
+START, and after the mission (if it ends hovering) ``settle_s`` of HOLD, then LAND.
+
+Every piece is a rest-to-rest move (``trajectory/moves.py``) or a planned leg, which starts
+and ends at rest, so the reference is continuous across the joins. A phase starts on a
+tick and lasts a whole number of periods; after its end the reference rests at its last
+point until the next phase starts (that is also how a hold holds).
 
 Touchdown is detected, not assumed: in the final descent the vehicle has touched down
 when the reference has been more than ``touchdown_lag_m`` below its estimated position
 for ``touchdown_s`` while its mean vertical speed over that time stayed below
 ``touchdown_speed_m_s`` (the mean, from the positions: a single velocity sample is too
-noisy). In
-the air the vehicle follows the descending reference within millimetres, so neither
-condition holds there; on the ground it stops while the reference goes on down.
+noisy). In the air the vehicle follows the descending reference within millimetres.
 
-Without ``autostart`` nothing happens until a command arrives (the ground station's,
-with the MAVLink endpoint). ``airborne=True`` starts in MISSION at time 0, for a vehicle
-already hovering at the first waypoint (the in-process loop's start, used to compare the
-two): it holds at the end and does not land.
+``airborne=True`` starts in MISSION at time 0, for a vehicle already hovering at the first
+waypoint (the in-process loop's start, used to compare the two): it holds at the end.
 """
 
 from __future__ import annotations
@@ -47,18 +49,21 @@ import numpy as np
 from flightstack.control.pipeline import ReferenceTable
 from flightstack.messages import Reference, State
 from flightstack.mission.commander import Event, Mode, Transition, next_mode
+from flightstack.mission.semantics import PlannedMission, Segment, Waypoint
 from flightstack.trajectory.base import Trajectory
-from flightstack.trajectory.moves import StraightMove
+from flightstack.trajectory.moves import Stop, StraightMove
 
 SAME_POINT_M = 0.01
-"""a transit shorter than this [m] is not flown"""
+"""a move shorter than this [m] is not flown"""
 BELOW_GROUND_M = 1.0
 """the final descent aims this far [m] below home, so that it ends on the ground, not above it"""
+AT_REST_M_S = 1e-6
+"""a reference slower than this [m/s] is at rest: a hold needs no brake"""
 
 
 @dataclass(frozen=True)
 class FlightSettings:
-    """How the vehicle takes off and lands (units in the names)."""
+    """How the vehicle takes off, flies missions and lands (units in the names)."""
 
     takeoff_alt_min_m: float = 0.5
     """the takeoff climbs at least this high above home"""
@@ -70,6 +75,12 @@ class FlightSettings:
     slow_alt_m: float = 1.0
     ramp_s: float = 1.0
     """time to reach a move's speed from rest (7th-order ramp)"""
+    transit_speed_m_s: float = 2.0
+    """straight moves to the mission's start and home"""
+    mission_speed_m_s: float = 2.0
+    """legs without a DO_CHANGE_SPEED (an upper bound: a leg too fast for the limits is flown slower)"""
+    rtl_alt_m: float = 3.0
+    """RTL returns at least this high above home"""
     settle_s: float = 3.0
     """autostart: hover at the last waypoint this long before landing"""
     touchdown_s: float = 0.5
@@ -90,14 +101,34 @@ class FlightSettings:
 class Phase:
     mode: Mode
     start_usec: int
-    """the tick (apply time) the phase starts at"""
-    duration_usec: int
-    """a whole number of periods; after it the reference rests at the phase's last point"""
+    """the table's time origin: the tick (apply time) its piece started at"""
+    end_usec: int
+    """after it the reference rests at the table's last point; a whole number of periods after the start"""
     table: ReferenceTable
 
+
+@dataclass(frozen=True)
+class Piece:
+    """What a mode flies next: a trajectory (with its references, if computed already), or a hold."""
+
+    trajectory: Trajectory | None = None
+    """None: hold where the last piece ended"""
+    table: ReferenceTable | None = None
+    hold_s: float = 0.0
+    reached: tuple[Waypoint, ...] = ()
+    """waypoints this piece flies to, for MISSION_ITEM_REACHED"""
+
+
+@dataclass(frozen=True)
+class Reached:
+    """A mission item reached (within its acceptance radius)."""
+
+    seq: int
+    time_usec: int
+
     @property
-    def end_usec(self) -> int:
-        return self.start_usec + self.duration_usec
+    def reason(self) -> str:
+        return f"reached item {self.seq}"
 
 
 def prearm_failure(state: State, settings: FlightSettings) -> str | None:
@@ -114,83 +145,245 @@ def prearm_failure(state: State, settings: FlightSettings) -> str | None:
     return None
 
 
+def single_leg_mission(trajectory: Trajectory, waypoints: np.ndarray) -> PlannedMission:
+    """A mission of one planned trajectory through ``waypoints`` (seq 0..N-1), ending in a hover."""
+    first = trajectory.sample(0.0)
+    wps = tuple(Waypoint(i, np.asarray(p, float), math.nan, 0.0, 0.3) for i, p in enumerate(waypoints))
+    length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+    start = Waypoint(0, np.asarray(first.pos, float), float(first.yaw), 0.0, 0.3)
+    return PlannedMission(start, 0.0, (Segment(trajectory, wps[1:], 0.0),), None, "hold", None, length)
+
+
 class FlightExecutive:
-    def __init__(self, mission: Trajectory, mission_table: ReferenceTable,
-                 tables: Callable[[Trajectory], ReferenceTable], period_usec: int,
-                 settings: FlightSettings | None = None, *, autostart: bool = True, airborne: bool = False):
-        """``mission_table``: the mission's references (computed before the flight: it is the
-        expensive one); ``tables`` makes the references of a takeoff or landing move."""
-        self.mission = mission
-        self.mission_table = mission_table
+    def __init__(self, tables: Callable[[Trajectory], ReferenceTable], period_usec: int,
+                 settings: FlightSettings | None = None, *, mission: PlannedMission | None = None,
+                 autostart: bool = False, airborne: bool = False):
+        """``tables`` makes the references of a trajectory (the pipeline's ``table``)."""
         self._tables = tables
         self.period_usec = int(period_usec)
         self.settings = settings if settings is not None else FlightSettings()
         self.autostart = autostart
+        self.mode = Mode.DISARMED
+        self.phase: Phase | None = None
         self.home: np.ndarray | None = None
         """where the vehicle armed [m] ENU; the ground is taken to be level at its height"""
         self.finished = False
-        """the flight is over (landed and disarmed)"""
+        """autostart: the flight is over (landed and disarmed)"""
         self.prearm: str | None = None
         """the last pre-arm refusal, None when the checks passed"""
+        self.mission: PlannedMission | None = None
+        self._mission_tables: list[ReferenceTable] = []
+        self._pieces: list[Piece] = []
+        self._targets: list[Waypoint] = []
+        self._start_after_takeoff = False
         self._home_yaw = 0.0
-        self._legs: list[StraightMove] = []
-        self._hold_until = 0
+        self._hold_until: int | None = None
         self._touchdown_since: tuple[int, float] | None = None
+        if mission is not None:
+            self.set_mission(mission)
         if airborne:
+            if self.mission is None:
+                raise ValueError("an airborne start needs a mission to fly")
             self.mode = Mode.MISSION
-            self.phase: Phase | None = Phase(Mode.MISSION, 0, self._whole_periods(mission.duration), mission_table)
-        else:
-            self.mode = Mode.DISARMED
-            self.phase = None
+            self._fly_mission(0, transit=False)
 
-    # --- the reference ------------------------------------------------------------
+    # --- the reference ----------------------------------------------------------------
     def at(self, time_s: float) -> Reference:
         """The reference at ``time_s`` [s] (the pipeline's lookup)."""
         if self.phase is None:
             raise RuntimeError(f"no reference in {self.mode.value}: the vehicle is not flying")
         return self.phase.table.at(time_s - self.phase.start_usec * 1e-6)
 
-    # --- transitions ----------------------------------------------------------------
+    def set_mission(self, mission: PlannedMission | None) -> None:
+        """The mission START flies (its references are computed now: the expensive part)."""
+        self.mission = mission
+        self._mission_tables = [] if mission is None else [self._tables(s.trajectory) for s in mission.segments]
+
+    # --- pieces and phases ----------------------------------------------------------
     def _whole_periods(self, seconds: float) -> int:
         return math.ceil(round(seconds * 1e6) / self.period_usec) * self.period_usec
+
+    def _begin(self, mode: Mode, pieces: list[Piece], start_usec: int) -> None:
+        self._pieces, self._touchdown_since = list(pieces), None
+        if mode is not Mode.MISSION:
+            self._targets = []
+        self._next_piece(mode, start_usec)
+
+    def _next_piece(self, mode: Mode, start_usec: int) -> None:
+        piece = self._pieces.pop(0)
+        if piece.trajectory is None:  # hold where the last piece ended
+            last = self.phase
+            self.phase = Phase(mode, last.start_usec, start_usec + self._whole_periods(piece.hold_s), last.table)
+        else:
+            table = piece.table if piece.table is not None else self._tables(piece.trajectory)
+            self.phase = Phase(mode, start_usec, start_usec + self._whole_periods(piece.trajectory.duration), table)
+        if mode is Mode.MISSION:  # a waypoint not reached yet stays the next one to reach
+            self._targets += piece.reached
+
+    def _here(self, apply_usec: int) -> Reference:
+        return self.at(apply_usec * 1e-6)
+
+    def _stop(self, apply_usec: int) -> tuple[list[Piece], np.ndarray, float]:
+        """A brake to rest if the reference moves: (pieces, where it stops, yaw)."""
+        ref = self._here(apply_usec).sample
+        pos, yaw = np.asarray(ref.pos, float), float(ref.yaw)
+        if np.linalg.norm(ref.vel) < AT_REST_M_S:
+            return [], pos, yaw
+        stop = Stop(ref.pos, ref.vel, ref.acc, ref.jerk, yaw)
+        return [Piece(stop)], stop.end, yaw
+
+    def _move(self, start, end, speed: float, yaw0: float, yaw1: float | None = None) -> list[Piece]:
+        if np.linalg.norm(np.asarray(end) - np.asarray(start)) < SAME_POINT_M and yaw1 in (None, yaw0):
+            return []
+        return [Piece(StraightMove(start, end, speed, self.settings.ramp_s, yaw0, yaw1))]
+
+    def _landing(self, here: np.ndarray, yaw: float) -> list[Piece]:
+        s, home = self.settings, self.home
+        slow = home[2] + s.slow_alt_m
+        pieces = []
+        if here[2] > slow + SAME_POINT_M:
+            pieces += self._move(here, [here[0], here[1], slow], s.descent_speed_m_s, yaw)
+            here = np.array([here[0], here[1], slow])
+        pieces.append(Piece(StraightMove(here, [here[0], here[1], home[2] - BELOW_GROUND_M], s.land_speed_m_s,
+                                         s.ramp_s, yaw)))
+        return pieces
+
+    def _fly_mission(self, apply_usec: int, transit: bool = True) -> None:
+        m, s = self.mission, self.settings
+        pieces: list[Piece] = []
+        start_yaw = m.start.yaw_rad
+        if transit:
+            ref = self._here(apply_usec).sample
+            yaw = float(ref.yaw)
+            start_yaw = start_yaw if math.isfinite(start_yaw) else yaw
+            pieces += [Piece(p.trajectory, reached=(m.start,))
+                       for p in self._move(ref.pos, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
+        self._targets = [] if pieces else [m.start]
+        if m.start_hold_s > 0:
+            if not pieces:  # something to hold after: a standstill at the start
+                pieces.append(Piece(StraightMove(m.start.pos, m.start.pos, 1.0, s.ramp_s,
+                                                 start_yaw if math.isfinite(start_yaw) else 0.0)))
+            pieces.append(Piece(hold_s=m.start_hold_s))
+        for segment, table in zip(m.segments, self._mission_tables, strict=True):
+            pieces.append(Piece(segment.trajectory, table, reached=segment.waypoints))
+            if segment.hold_s > 0:
+                pieces.append(Piece(hold_s=segment.hold_s))
+        if not pieces:  # a mission of one point, where the vehicle is
+            pieces.append(Piece(StraightMove(m.start.pos, m.start.pos, 1.0, s.ramp_s,
+                                             start_yaw if math.isfinite(start_yaw) else 0.0)))
+        self._begin(Mode.MISSION, pieces, apply_usec)
+
+    def _takeoff(self, apply_usec: int, altitude_m: float | None) -> None:
+        s, home = self.settings, self.home
+        if altitude_m is None and self.mission is not None:
+            altitude_m = (self.mission.takeoff_alt_m if self.mission.takeoff_alt_m is not None
+                          else float(self.mission.start.pos[2]))
+        alt = max(altitude_m if altitude_m is not None else 0.0, home[2] + s.takeoff_alt_min_m)
+        self._begin(Mode.TAKEOFF, self._move(home, [home[0], home[1], alt], s.climb_speed_m_s, self._home_yaw),
+                    apply_usec)
+
+    # --- commands -------------------------------------------------------------------
+    def command(self, event: Event, state: State, time_usec: int, altitude_m: float | None = None) -> Transition:
+        """A command (ARM, DISARM, TAKEOFF, START, HOLD, LAND, RTL) at the tick answering ``time_usec``.
+
+        ``altitude_m``: TAKEOFF's altitude [m] world ENU z (None: the mission's). A refusal
+        leaves everything as it was and says why."""
+        apply_usec = time_usec + self.period_usec
+        if event is Event.ARM and self.mode is Mode.DISARMED:
+            self.prearm = prearm_failure(state, self.settings)
+            if self.prearm is not None:
+                return Transition(self.mode, False, self.prearm)
+        if event is Event.START and self.mission is None:
+            return Transition(self.mode, False, "cannot start the mission: no mission is loaded")
+        t = next_mode(self.mode, event)
+        if not t.accepted:
+            return t
+        self.mode = t.mode
+        if event is Event.ARM:
+            self.home, self._home_yaw, self.finished = np.array(state.pos, float), float(state.euler[2]), False
+        elif event is Event.DISARM:
+            self.phase = None
+        elif self.mode is Mode.TAKEOFF:
+            self._start_after_takeoff = event is Event.START
+            self._takeoff(apply_usec, altitude_m)
+        elif self.mode is Mode.MISSION:
+            self._fly_mission(apply_usec)
+        elif self.mode in (Mode.HOLD, Mode.LAND, Mode.RTL):
+            pieces, here, yaw = self._stop(apply_usec)
+            if self.mode is Mode.LAND:
+                pieces += self._landing(here, yaw)
+            elif self.mode is Mode.RTL:
+                top = max(here[2], self.home[2] + self.settings.rtl_alt_m)
+                pieces += self._move(here, [here[0], here[1], top], self.settings.climb_speed_m_s, yaw)
+                above = np.array([self.home[0], self.home[1], top])
+                pieces += self._move([here[0], here[1], top], above, self.settings.transit_speed_m_s, yaw)
+                pieces += self._landing(above, yaw)
+            self._begin(self.mode, pieces or [Piece(hold_s=self.period_usec * 1e-6)], apply_usec)
+            self._hold_until = None
+        return t
+
+    # --- the automatic transitions ----------------------------------------------------
+    def update(self, state: State, time_usec: int) -> list[Transition | Reached]:
+        """The automatic transitions and reached waypoints at the tick answering the sample at ``time_usec``."""
+        apply_usec = time_usec + self.period_usec
+        done: list[Transition | Reached] = []
+        if self.autostart and not self.finished:
+            if self.mode is Mode.DISARMED:
+                t = self.command(Event.ARM, state, time_usec)
+                if t.accepted:
+                    done.append(t)
+            if self.mode is Mode.ARMED:
+                done.append(self.command(Event.START, state, time_usec))
+                return done
+        if self.mode is Mode.MISSION:
+            done += self._reached(state, time_usec)
+        if self.phase is not None and apply_usec >= self.phase.end_usec:
+            done += self._phase_ended(state, time_usec)
+        if self.mode in (Mode.LAND, Mode.RTL) and self._touched_down(state):
+            done.append(self._apply(Event.TOUCHDOWN))
+            self.phase, self.finished = None, True
+        return done
 
     def _apply(self, event: Event) -> Transition:
         t = next_mode(self.mode, event)
         self.mode = t.mode
         return t
 
-    def _start_phase(self, mode: Mode, trajectory: Trajectory, start_usec: int, table=None) -> None:
-        table = table if table is not None else self._tables(trajectory)
-        self.phase = Phase(mode, start_usec, self._whole_periods(trajectory.duration), table)
+    def _reached(self, state: State, time_usec: int) -> list[Reached]:
+        out = []
+        while self._targets and np.linalg.norm(state.pos - self._targets[0].pos) <= self._targets[0].radius_m:
+            out.append(Reached(self._targets.pop(0).seq, time_usec))
+        return out
 
-    def _start_legs(self, mode: Mode, legs: list[StraightMove], start_usec: int) -> None:
-        self._legs = legs[1:]
-        self._start_phase(mode, legs[0], start_usec)
-
-    def _takeoff_legs(self) -> list[StraightMove]:
-        s, home = self.settings, self.home
-        first = self.mission.sample(0.0)
-        top = np.array([home[0], home[1], max(first.pos[2], home[2] + s.takeoff_alt_min_m)])
-        yaw0 = float(self._home_yaw)
-        legs = [StraightMove(home, top, s.climb_speed_m_s, s.ramp_s, yaw0, float(first.yaw))]
-        if np.linalg.norm(first.pos - top) > SAME_POINT_M:
-            legs.append(StraightMove(top, first.pos, s.climb_speed_m_s, s.ramp_s, float(first.yaw)))
-        return legs
-
-    def _landing_legs(self, at: Reference) -> list[StraightMove]:
-        s, home = self.settings, self.home
-        here, yaw = np.asarray(at.sample.pos, float), float(at.sample.yaw)
-        legs = []
-        slow = home[2] + s.slow_alt_m
-        if here[2] > slow + SAME_POINT_M:
-            legs.append(StraightMove(here, [here[0], here[1], slow], s.descent_speed_m_s, s.ramp_s, yaw))
-            here = legs[-1].end
-        legs.append(StraightMove(here, [here[0], here[1], home[2] - BELOW_GROUND_M], s.land_speed_m_s, s.ramp_s, yaw))
-        return legs
+    def _phase_ended(self, state: State, time_usec: int) -> list[Transition]:
+        apply_usec = time_usec + self.period_usec
+        if self._pieces:
+            self._next_piece(self.mode, self.phase.end_usec)
+            return []
+        if self.mode in (Mode.LAND, Mode.RTL):
+            return []  # the descent's end rests below the ground: the touchdown ends it
+        done: list[Transition] = []
+        if self.mode is Mode.TAKEOFF:
+            done.append(self._apply(Event.TAKEOFF_DONE))
+            if self._start_after_takeoff:
+                self._start_after_takeoff = False
+                done.append(self.command(Event.START, state, time_usec))
+        elif self.mode is Mode.MISSION:
+            self._targets = []
+            done.append(self._apply(Event.MISSION_DONE))
+            end = self.mission.end
+            if end in ("land", "rtl"):
+                done.append(self.command(Event.LAND if end == "land" else Event.RTL, state, time_usec))
+            elif self.autostart:
+                self._hold_until = apply_usec + self._whole_periods(self.settings.settle_s)
+        elif (self.mode is Mode.HOLD and self.autostart and self.home is not None and self._hold_until is not None
+              and apply_usec >= self._hold_until):
+            done.append(self.command(Event.LAND, state, time_usec))
+        return done
 
     def _touched_down(self, state: State) -> bool:
         s = self.settings
-        if self._legs:  # not yet in the final descent
+        if self._pieces or self.phase is None:  # not yet in the final descent (always the last piece)
             return False
         below = self.at(state.time_usec * 1e-6).sample.pos[2] < state.pos[2] - s.touchdown_lag_m
         if not below:
@@ -205,45 +398,3 @@ class FlightExecutive:
             self._touchdown_since = (state.time_usec, float(state.pos[2]))
             return False
         return held_s >= s.touchdown_s
-
-    def update(self, state: State, time_usec: int) -> list[Transition]:
-        """The automatic transitions at the tick answering the sample at ``time_usec`` [us].
-
-        The command computed at this tick is applied one period later; the phases are
-        laid out in apply time."""
-        apply_usec = time_usec + self.period_usec
-        done: list[Transition] = []
-        if self.mode is Mode.DISARMED and self.autostart and not self.finished:
-            self.prearm = prearm_failure(state, self.settings)
-            if self.prearm is None:
-                done.append(self._apply(Event.ARM))
-                self.home, self._home_yaw = np.array(state.pos, float), float(state.euler[2])
-        if self.mode is Mode.ARMED and self.autostart:
-            done.append(self._apply(Event.START))
-            self._start_legs(Mode.TAKEOFF, self._takeoff_legs(), apply_usec)
-            return done
-        if self.phase is not None and apply_usec >= self.phase.end_usec:
-            done += self._phase_ended(apply_usec)
-        if self.mode is Mode.LAND and self._touched_down(state):
-            done.append(self._apply(Event.TOUCHDOWN))
-            self.finished, self.phase = True, None
-        return done
-
-    def _phase_ended(self, apply_usec: int) -> list[Transition]:
-        """The current phase has ended: start its next leg, or end its mode."""
-        if self._legs:
-            self._start_phase(self.phase.mode, self._legs.pop(0), self.phase.end_usec)
-            return []
-        done: list[Transition] = []
-        if self.mode is Mode.TAKEOFF:
-            done.append(self._apply(Event.TAKEOFF_DONE))
-            done.append(self._apply(Event.START))
-            self._start_phase(Mode.MISSION, self.mission, self.phase.end_usec, self.mission_table)
-        elif self.mode is Mode.MISSION:
-            done.append(self._apply(Event.MISSION_DONE))
-            self.phase = Phase(Mode.HOLD, self.phase.start_usec, self.phase.duration_usec, self.phase.table)
-            self._hold_until = apply_usec + self._whole_periods(self.settings.settle_s)
-        elif self.mode is Mode.HOLD and self.autostart and self.home is not None and apply_usec >= self._hold_until:
-            done.append(self._apply(Event.LAND))
-            self._start_legs(Mode.LAND, self._landing_legs(self.at(apply_usec * 1e-6)), apply_usec)
-        return done

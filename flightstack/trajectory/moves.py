@@ -57,3 +57,43 @@ class StraightMove:
             derivs += s[:, :, None] * self._direction
         derivs = rest_after_end(times, self.duration, derivs, self.end)
         return flat_sample(times, derivs, self._yaw, scalar)
+
+
+class Stop:
+    """From a moving state to rest, smoothly: the brake a HOLD, LAND or RTL starts with mid-flight.
+
+    Per axis the 7th-order polynomial p(tau) on [0, T] that starts with the given position,
+    velocity, acceleration and jerk and ends at rest (velocity, acceleration, jerk zero) at
+    p0 + v0 T / 2 + a0 T^2 / 12 (where a constant deceleration from v0, a0 would stop). The
+    time T = max(2 |v0| / decel, MIN_STOP_S): a mean deceleration near ``decel_m_s2``.
+    Yaw holds ``yaw_rad``.
+    """
+
+    MIN_STOP_S = 0.5
+
+    def __init__(self, pos, vel, acc, jerk, yaw_rad: float, decel_m_s2: float = 2.0):
+        p0, v0, a0, j0 = (np.asarray(x, dtype=float) for x in (pos, vel, acc, jerk))
+        speed = float(np.linalg.norm(v0))
+        self.duration = max(2.0 * speed / decel_m_s2, self.MIN_STOP_S)
+        T = self.duration
+        self.end = p0 + v0 * T / 2 + a0 * T**2 / 12
+        # p(u T) = sum c_n u^n, u in [0, 1]: c0..c3 from the start, c4..c7 from the rest at the end
+        c = np.zeros((8, 3))
+        c[0], c[1], c[2], c[3] = p0, v0 * T, a0 * T**2 / 2, j0 * T**3 / 6
+        # end conditions: sum c_n = p1, sum n c_n = 0, sum n(n-1) c_n = 0, sum n(n-1)(n-2) c_n = 0
+        n = np.arange(8)
+        rows = np.array([np.ones(8), n, n * (n - 1), n * (n - 1) * (n - 2)])
+        rhs = np.array([self.end, np.zeros(3), np.zeros(3), np.zeros(3)]) - rows[:, :4] @ c[:4]
+        c[4:] = np.linalg.solve(rows[:, 4:], rhs)
+        self._poly = [np.polynomial.Polynomial(c[:, i]) for i in range(3)]
+        self._yaw = ConstantYaw(yaw_rad)
+
+    def sample(self, t: float | np.ndarray) -> FlatSample:
+        times, scalar = as_times(t)
+        u = np.clip(times / self.duration, 0.0, 1.0)
+        derivs = np.zeros((5, len(times), 3))
+        for i, poly in enumerate(self._poly):
+            for k in range(5):
+                derivs[k, :, i] = poly.deriv(k)(u) / self.duration**k if k else poly(u)
+        derivs = rest_after_end(times, self.duration, derivs, self.end)
+        return flat_sample(times, derivs, self._yaw, scalar)

@@ -90,7 +90,9 @@ def test_a_mission_from_the_ground_takes_off_flies_hovers_and_lands(tmp_path, ho
     summary = json.loads(v_out)
     assert summary["reason"] == "landed and disarmed"
     events = [e["event"].split(":")[0] for e in summary["events"]]
-    assert events == ["arm", "start mission", "takeoff done", "start mission", "mission done", "land", "touchdown"]
+    assert [e for e in events if not e.startswith("reached")] == [
+        "arm", "start mission", "takeoff done", "start mission", "mission done", "land", "touchdown"]
+    assert [e for e in events if e.startswith("reached")] == ["reached item 0", "reached item 1"]
     assert summary["rmse_m"] < 0.05
     truth = np.loadtxt(log, delimiter=",", skiprows=1)
     assert truth[0, 3] == 0.0 and np.all(truth[0, 14:18] == 0.0)  # it started on the ground, rotors stopped

@@ -9,10 +9,11 @@ import pytest
 
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.control.registry import CONTROLLERS, make_controller
+from flightstack.estimation.direct import state_from_measurement
 from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import State
 from flightstack.mission.commander import Mode
-from flightstack.mission.flight import FlightExecutive, FlightSettings, prearm_failure
+from flightstack.mission.flight import FlightExecutive, FlightSettings, Reached, prearm_failure, single_leg_mission
 from flightstack.params import VehicleParams
 from flightstack.trajectory.planning import plan
 from flightstack.vehicle import Vehicle
@@ -26,19 +27,22 @@ def fly(controller="successive", start=(0.0, 0.0, 0.0), airborne_plant=False, ma
     """Fly WAYPOINTS from ``start``; per tick (time, true position, reference, mode, rotor command)."""
     mission = plan("spline", WAYPOINTS, P).trajectory
     pipeline = ControlPipeline(make_controller(controller, P, 250.0))
-    executive = FlightExecutive(mission, pipeline.table(mission), pipeline.table, pipeline.period_usec, settings)
+    executive = FlightExecutive(pipeline.table, pipeline.period_usec, settings,
+                                mission=single_leg_mission(mission, WAYPOINTS), autostart=True)
     vehicle = Vehicle(pipeline, executive)
     world = World(P, start, 0.0, noise=SensorNoise(), seed=1, airborne=airborne_plant)
-    rows, events = [], []
+    rows, events, reached = [], [], []
     for _ in range(int(max_s * 250)):
         m = world.sample()
         out = vehicle.tick(m)
-        events += [(m.time_usec, t.reason.split(":")[0]) for t in out.transitions]
+        events += [(m.time_usec, t.reason.split(":")[0]) for t in out.transitions if not isinstance(t, Reached)]
+        reached += [t.seq for t in out.transitions if isinstance(t, Reached)]
         ref = executive.at(m.time_usec * 1e-6).sample.pos if executive.phase is not None else np.full(3, np.nan)
         rows.append((m.time_usec * 1e-6, world.plant.pos, ref, out.mode, out.rotor_speed, world.plant.on_ground))
         world.advance(pipeline.period_usec, out.rotor_speed)
         if executive.finished:
             break
+    executive.reached = reached
     return rows, events, executive
 
 
@@ -64,7 +68,8 @@ def test_each_controller_takes_off_flies_the_mission_hovers_and_lands(controller
 
 @pytest.mark.timeout(120)
 def test_the_reference_is_continuous_across_the_joins_and_a_transit_reaches_the_first_waypoint():
-    rows, events, _ = fly(start=(1.0, -1.0, 0.0))  # not below the first waypoint: climb, then transit to it
+    rows, events, executive = fly(start=(1.0, -1.0, 0.0))  # not below the first waypoint: climb, transit to it
+    _reached = executive.reached
     refs = np.array([r[2] for r in rows if r[3].airborne and np.all(np.isfinite(r[2]))])
     steps = np.linalg.norm(np.diff(refs, axis=0), axis=1)
     fastest = max(plan("spline", WAYPOINTS, P).report.peak_speed_m_s, FlightSettings().climb_speed_m_s)
@@ -73,7 +78,9 @@ def test_the_reference_is_continuous_across_the_joins_and_a_transit_reaches_the_
     assert accel.max() < 20.0  # no jump in velocity at a join either
     takeoff_end = next(t for t, e in events if e == "takeoff done") * 1e-6
     at_end = next(r[2] for r in rows if abs(r[0] - takeoff_end) < 1e-6)
-    assert np.allclose(at_end, WAYPOINTS[0], atol=1e-9)
+    assert at_end[2] == pytest.approx(WAYPOINTS[0, 2], abs=1e-9)  # climbed to the first waypoint's altitude
+    assert np.min(np.linalg.norm(refs - WAYPOINTS[0], axis=1)) < 1e-9  # then the transit ends on it
+    assert rows and [0, 1, 2] == sorted(set(_reached))
     climb = [r[2] for r in rows if r[3] is Mode.TAKEOFF]
     assert np.allclose(climb[len(climb) // 4][:2], climb[0][:2], atol=1e-12)  # it climbs straight up first
     assert np.allclose(climb[0][:2], [1.0, -1.0], atol=0.03)  # from where it stood (as measured)
@@ -104,3 +111,107 @@ def test_pre_arm_refuses_a_vehicle_that_is_not_at_rest_and_level(s, words):
 def test_bad_flight_settings_are_refused():
     with pytest.raises(ValueError, match="land_speed_m_s"):
         FlightSettings(land_speed_m_s=0.0)
+
+
+def commanded_flight(commands, mission_items, max_s=60.0):
+    """Fly with commands given when a condition on (time_s, mode, events so far) first holds.
+
+    ``commands``: [(condition, Event, kwargs)]; per tick the rows and the command answers."""
+    from flightstack.mission.semantics import plan_mission
+
+    pipeline = ControlPipeline(make_controller("successive", P, 250.0))
+    executive = FlightExecutive(pipeline.table, pipeline.period_usec,
+                                mission=plan_mission(mission_items, P, "spline", 2.0) if mission_items else None)
+    vehicle = Vehicle(pipeline, executive)
+    world = World(P, (0.0, 0.0, 0.0), 0.0, noise=SensorNoise(), seed=2, airborne=False)
+    rows, events, answers, pending = [], [], [], list(commands)
+    for _ in range(int(max_s * 250)):
+        m = world.sample()
+        t = m.time_usec * 1e-6
+        if pending and pending[0][0](t, executive.mode, events):
+            _, event, kwargs = pending.pop(0)
+            answers.append(executive.command(event, state_from_measurement(m), m.time_usec, **kwargs))
+            events.append(answers[-1].reason.split(":")[0] if answers[-1].accepted else "refused")
+        out = vehicle.tick(m)
+        events += [e.reason.split(":")[0] for e in out.transitions]
+        ref = executive.at(t).sample.pos if executive.phase is not None else np.full(3, np.nan)
+        rows.append((t, world.plant.pos, ref, out.mode, world.plant.on_ground))
+        world.advance(pipeline.period_usec, out.rotor_speed)
+        if not pending and out.mode is Mode.DISARMED and t > 1.0:
+            break
+    return rows, events, answers
+
+
+def mission_items():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flightstack.mission.items import MissionItem
+
+    def wp(seq, x, y, z, hold=0.0):
+        return MissionItem(seq, mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_CMD_NAV_WAYPOINT, param1=hold,
+                           x=round(x * 1e4), y=round(y * 1e4), z=z)
+
+    return [wp(0, 0, 0, 2), wp(1, 4, 0, 2, hold=1.0), wp(2, 4, 4, 2.5), wp(3, 0, 4, 2.5)]
+
+
+@pytest.mark.timeout(120)
+def test_a_ground_station_flight_arm_takeoff_start_hold_and_land_on_command():
+    from flightstack.mission.commander import Event
+
+    def after(name, delay_s=0.0):
+        return lambda t, mode, ev: name in ev and t >= after.times.setdefault(name, t) + delay_s
+    after.times = {}
+
+    commands = [
+        (lambda t, mode, ev: t > 0.5, Event.START, {}),  # refused: disarmed
+        (lambda t, mode, ev: t > 0.6, Event.ARM, {}),
+        (lambda t, mode, ev: t > 1.0, Event.DISARM, {}),  # accepted on the ground
+        (lambda t, mode, ev: t > 1.2, Event.ARM, {}),
+        (lambda t, mode, ev: t > 1.5, Event.TAKEOFF, {"altitude_m": 1.5}),
+        (lambda t, mode, ev: "takeoff done" in ev, Event.DISARM, {}),  # refused: flying
+        (lambda t, mode, ev: "takeoff done" in ev, Event.START, {}),
+        (lambda t, mode, ev: "reached item 2" in ev, Event.HOLD, {}),  # mid-leg: a smooth stop
+        (after("hold", 2.0), Event.LAND, {}),
+    ]
+    rows, events, answers = commanded_flight(commands, mission_items())
+    accepted = [a.accepted for a in answers]
+    assert accepted == [False, True, True, True, True, False, True, True, True]
+    assert "arm first" in answers[0].reason and "flying" in answers[5].reason
+    assert events[-1] == "touchdown" and rows[-1][3] is Mode.DISARMED and rows[-1][4]
+    flown = [r for r in rows if r[3] in (Mode.TAKEOFF, Mode.MISSION, Mode.HOLD)]
+    errors = np.array([np.linalg.norm(pos - ref) for _, pos, ref, _, _ in flown])
+    assert errors.max() < 0.05  # the brake at HOLD and every join stay smooth enough to follow
+    top = max(r[1][2] for r in rows if r[3] is Mode.TAKEOFF)
+    assert top == pytest.approx(1.5, abs=0.02)  # the commanded takeoff altitude, not the mission's
+    assert [e for e in events if e.startswith("reached")] == ["reached item 0", "reached item 1", "reached item 2"]
+    stopped_at = next(r[1] for r in rows if r[3] is Mode.LAND)
+    assert 0.1 < np.linalg.norm(stopped_at - [4.0, 4.0, 2.5]) < 2.0  # it braked to a stop just past item 2
+
+
+@pytest.mark.timeout(120)
+def test_return_to_launch_comes_back_above_home_and_lands_there():
+    from flightstack.mission.commander import Event
+
+    commands = [
+        (lambda t, mode, ev: t > 0.2, Event.START, {}),  # refused: not armed
+        (lambda t, mode, ev: t > 0.3, Event.ARM, {}),
+        (lambda t, mode, ev: t > 0.4, Event.START, {}),  # on the ground: takes off first, then the mission
+        (lambda t, mode, ev: "reached item 2" in ev, Event.RTL, {}),
+    ]
+    rows, events, answers = commanded_flight(commands, mission_items())
+    assert [a.accepted for a in answers] == [False, True, True, True]
+    assert "takeoff done" in events and "start mission" in events and events[-1] == "touchdown"
+    rtl = [r for r in rows if r[3] is Mode.RTL]
+    assert max(r[1][2] for r in rtl) == pytest.approx(FlightSettings().rtl_alt_m, abs=0.05)  # climbed to 3 m
+    assert np.linalg.norm(rows[-1][1][:2]) < 0.05 and rows[-1][4]  # on the ground at home
+
+
+def test_start_without_a_mission_is_refused():
+    from flightstack.mission.commander import Event
+
+    pipeline = ControlPipeline(make_controller("successive", P, 250.0))
+    executive = FlightExecutive(pipeline.table, pipeline.period_usec)
+    s = state()
+    assert executive.command(Event.ARM, s, 0).accepted
+    t = executive.command(Event.START, s, 4000)
+    assert not t.accepted and "no mission" in t.reason and executive.mode is Mode.ARMED

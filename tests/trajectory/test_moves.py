@@ -42,3 +42,19 @@ def test_a_short_move_peaks_lower_and_a_zero_move_only_turns():
 def test_bad_moves_are_refused(args):
     with pytest.raises(ValueError):
         StraightMove(*args)
+
+
+def test_a_stop_starts_from_the_moving_state_and_ends_at_rest():
+    from flightstack.trajectory.moves import Stop
+
+    p0, v0, a0, j0 = np.array([1.0, 2.0, 3.0]), np.array([2.0, -1.0, 0.5]), np.array([0.3, 0.0, -0.2]), np.ones(3)
+    stop = Stop(p0, v0, a0, j0, 0.7)
+    s = stop.sample(np.array([0.0, stop.duration, stop.duration + 1.0]))
+    assert np.allclose([s.pos[0], s.vel[0], s.acc[0], s.jerk[0]], [p0, v0, a0, j0])
+    assert np.allclose(s.vel[1:], 0.0) and np.allclose(s.acc[1:], 0.0) and np.allclose(s.jerk[1:], 0.0)
+    assert np.allclose(s.pos[1], stop.end) and np.allclose(s.pos[2], stop.end) and np.allclose(s.yaw, 0.7)
+    t = np.linspace(0.05, stop.duration - 0.05, 100)
+    h = 1e-5
+    up, down, mid = stop.sample(t + h), stop.sample(t - h), stop.sample(t)
+    assert np.abs((up.vel - down.vel) / (2 * h) - mid.acc).max() < 1e-4
+    assert np.abs((up.jerk - down.jerk) / (2 * h) - mid.snap).max() < 1e-3 * max(1.0, np.abs(mid.snap).max())

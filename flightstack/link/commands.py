@@ -1,0 +1,119 @@
+"""MAVLink commands (COMMAND_LONG, COMMAND_INT) -> what the vehicle does, and the COMMAND_ACK.
+
+Pure: ``decode_command(msg)`` says what a command asks, ``command_ack(...)`` answers it.
+What the vehicle accepts:
+
+| command | params | does |
+| --- | --- | --- |
+| COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks) or DISARM (on the ground only; p2 21196, the force code, is refused in flight too) |
+| NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
+| MISSION_START (300) | p1 first item: 0 only | START (on the ground it takes off first) |
+| NAV_LAND (21) | | LAND where it is |
+| NAV_RETURN_TO_LAUNCH (20) | | RTL |
+| DO_SET_MODE (176) | p1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 a custom mode (``CUSTOM_MODES``) | HOLD, START, LAND or RTL |
+| REQUEST_MESSAGE (512) | p1 message id: AUTOPILOT_VERSION or HOME_POSITION | sends it |
+| REQUEST_AUTOPILOT_CAPABILITIES (520) | | sends AUTOPILOT_VERSION |
+
+Anything else is MAV_RESULT_UNSUPPORTED; a command the vehicle cannot do now (the mode
+table refuses it, the pre-arm check fails) is MAV_RESULT_DENIED with a STATUSTEXT saying
+why; a parameter out of range is MAV_RESULT_DENIED too.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.mission.commander import Event, Mode
+
+FORCE_DISARM = 21196
+"""COMPONENT_ARM_DISARM p2 that forces a disarm (refused here in flight: the vehicle would fall)"""
+
+CUSTOM_MODES = MappingProxyType({
+    0: Mode.DISARMED, 1: Mode.ARMED, 2: Mode.TAKEOFF, 3: Mode.HOLD, 4: Mode.MISSION, 5: Mode.LAND, 6: Mode.RTL,
+})
+"""HEARTBEAT custom_mode -> the vehicle's mode (also DO_SET_MODE p2)"""
+MODE_NUMBERS = MappingProxyType({mode: number for number, mode in CUSTOM_MODES.items()})
+SETTABLE_MODES = MappingProxyType({Mode.HOLD: Event.HOLD, Mode.MISSION: Event.START, Mode.LAND: Event.LAND,
+                                   Mode.RTL: Event.RTL})
+"""the modes DO_SET_MODE can ask for, and the event each is"""
+
+
+@dataclass(frozen=True)
+class CommandRequest:
+    """What a command asks for: an event for the executive, or a message to send."""
+
+    command: int
+    event: Event | None = None
+    altitude_m: float | None = None
+    """TAKEOFF: altitude above home [m]; None: the mission's"""
+    message_id: int | None = None
+    """REQUEST_MESSAGE: the message to send"""
+    refusal: str | None = None
+    """set when the command is understood but its parameters are not acceptable"""
+    unsupported: bool = False
+
+
+def decode_command(msg) -> CommandRequest:
+    """What a COMMAND_LONG or COMMAND_INT asks for (its ``command`` and ``param1``..``param7``)."""
+    cmd = int(msg.command)
+    p = [msg.param1, msg.param2, msg.param3, msg.param4]
+    z = msg.param7 if msg.get_type() == "COMMAND_LONG" else msg.z
+    if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        if p[0] == 1.0:
+            return CommandRequest(cmd, Event.ARM)
+        if p[0] == 0.0:
+            return CommandRequest(cmd, Event.DISARM)
+        return CommandRequest(cmd, refusal=f"arm/disarm param1 must be 1 or 0, got {p[0]:g}")
+    if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+        if math.isnan(z):
+            return CommandRequest(cmd, Event.TAKEOFF)
+        if not (math.isfinite(z) and 0.0 < z <= 1000.0):
+            return CommandRequest(cmd, refusal=f"takeoff altitude must be in (0, 1000] m above home, got {z:g}")
+        return CommandRequest(cmd, Event.TAKEOFF, altitude_m=float(z))
+    if cmd == mavlink.MAV_CMD_MISSION_START:
+        if p[0] not in (0.0,) and not math.isnan(p[0]):
+            return CommandRequest(cmd, refusal=f"the mission starts from its first item only (param1 0, got {p[0]:g})")
+        return CommandRequest(cmd, Event.START)
+    if cmd == mavlink.MAV_CMD_NAV_LAND:
+        return CommandRequest(cmd, Event.LAND)
+    if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return CommandRequest(cmd, Event.RTL)
+    if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+        if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return CommandRequest(cmd, refusal="set mode needs a custom mode (base mode flag CUSTOM_MODE_ENABLED)")
+        mode = CUSTOM_MODES.get(int(p[1]))
+        if mode not in SETTABLE_MODES:
+            settable = ", ".join(f"{MODE_NUMBERS[m]} {m.value}" for m in SETTABLE_MODES)
+            return CommandRequest(cmd, refusal=f"custom mode {p[1]:g} cannot be set; settable: {settable}")
+        return CommandRequest(cmd, SETTABLE_MODES[mode])
+    if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+        wanted = int(p[0])
+        if wanted not in (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            return CommandRequest(cmd, unsupported=True)
+        return CommandRequest(cmd, message_id=wanted)
+    if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        return CommandRequest(cmd, message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    return CommandRequest(cmd, unsupported=True)
+
+
+def command_ack(msg, result: int):
+    """COMMAND_ACK answering ``msg`` (addressed to its sender)."""
+    return mavlink.MAVLink_command_ack_message(int(msg.command), result, 0, 0, msg.get_srcSystem(),
+                                              msg.get_srcComponent())
+
+
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+"""AUTOPILOT_VERSION capabilities: MISSION_INT, COMMAND_INT, C-cast parameters, MAVLink 2"""
+
+
+def autopilot_version(version: tuple[int, int, int]):
+    """AUTOPILOT_VERSION: the capabilities and the software version (major, minor, patch), release type 0."""
+    major, minor, patch = version
+    sw = (major << 24) | (minor << 16) | (patch << 8)
+    return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1,
+                                                     [0] * 18)

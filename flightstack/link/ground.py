@@ -1,0 +1,250 @@
+"""The vehicle's MAVLink services to the ground station, run once per tick by the loop.
+
+Wiring, not logic: it takes what the ground-station links received (``link/gcs.py``) and
+hands each message to its service, and sends what they answer:
+
+* missions: ``mission/protocol.py`` (the microservice) with the vehicle's own check: a
+  structurally valid mission is planned (``mission/semantics.py``) before it is accepted, and
+  refused with MAV_MISSION_INVALID and the planner's reason when it cannot be flown; an
+  accepted mission becomes the one START flies. MISSION_ITEM_REACHED and MISSION_CURRENT
+  follow the waypoints the executive reports reached.
+* commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
+  COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
+* parameters: ``link/parameters.py``; a change takes effect at once (flight settings,
+  telemetry rates, failsafe; the controller is rebuilt for its weights or a new choice,
+  which only a disarmed vehicle allows); LOOP_RATE_HZ is the simulator's too and is refused;
+* telemetry: the streams of ``TelemetryRates`` on the loop's rates table (one base tick),
+  from the measured state, the reference and the rotor commands; STATUSTEXT for every mode
+  change and refusal; HOME_POSITION once home is set.
+* GCS loss: with a ground station heard before and silent on every link for
+  ``gcs_timeout_s``, a flying vehicle does ``gcs_action`` (continue, hold or land), once per loss.
+
+Planning a mission runs in the tick that receives its last item (the planner is pure
+computation; in lockstep the simulation waits, in real time the tick overruns by the
+planning time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack import __version__
+from flightstack.control.registry import make_controller
+from flightstack.link import telemetry as tm
+from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
+from flightstack.link.parameters import Parameter, ParameterServer, ParameterStore, disarmed_only
+from flightstack.messages import SensorData, State
+from flightstack.mission.commander import Event, Mode, Transition
+from flightstack.mission.flight import Reached
+from flightstack.mission.geodesy import enu_to_geodetic
+from flightstack.mission.items import MissionItem, MissionRejection
+from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer
+from flightstack.mission.semantics import MissionRefused, PlannedMission, plan_mission
+from flightstack.vehicle import TickOutput, Vehicle
+
+LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
+                 Mode.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF, Mode.HOLD: mavlink.MAV_LANDED_STATE_IN_AIR,
+                 Mode.MISSION: mavlink.MAV_LANDED_STATE_IN_AIR, Mode.LAND: mavlink.MAV_LANDED_STATE_LANDING,
+                 Mode.RTL: mavlink.MAV_LANDED_STATE_IN_AIR}
+
+
+def _version_tuple() -> tuple[int, int, int]:
+    parts = [int(p) if p.isdigit() else 0 for p in __version__.split(".")[:3]]
+    return tuple(parts + [0] * (3 - len(parts)))  # type: ignore[return-value]
+
+
+class GroundLink:
+    def __init__(self, endpoint, vehicle: Vehicle, store: ParameterStore):
+        """``store`` holds the tunables (``link/parameters.py``), starting from the configuration;
+        the vehicle's loop rate is the rates table's base."""
+        self.endpoint = endpoint
+        self.vehicle = vehicle
+        self.executive = vehicle.executive
+        self.store = store
+        self._planned: dict[tuple[MissionItem, ...], PlannedMission] = {}
+        loop = store.loop_settings()
+        self.origin_lla = loop.origin_lla
+        self.base_rate_hz = vehicle.pipeline.controller.rate_hz
+        self.missions = MissionServer(check=self._check, home=self.origin_lla)
+        self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
+        self.parameters = ParameterServer(store, allow=self._allow, on_change=self._changed)
+        self.rates = store.telemetry_rates().table(self.base_rate_hz)
+        self.omega_max_rad_s = store.vehicle.omega_max_rad_s
+        self.gcs_timeout_s, self.gcs_action = loop.gcs_timeout_s, loop.gcs_action
+        self._mission_version = self.missions.version
+        self._gcs_lost_handled = False
+        self._text_id = 0
+        self.tick_count = 0
+
+    # --- parameters -------------------------------------------------------------------
+    def _allow(self, parameter: Parameter, value) -> str | None:
+        if parameter.name == "LOOP_RATE_HZ":
+            return "the loop rate is the simulator's too: restart both with --rate"
+        return self._disarmed_only(parameter, value)
+
+    def _changed(self, parameter: Parameter, value) -> None:
+        """Apply a parameter now: flight settings, telemetry rates, failsafe, or a rebuilt controller."""
+        loop = self.store.loop_settings()
+        self.executive.settings = self.store.flight_settings()
+        self.rates = self.store.telemetry_rates().table(self.base_rate_hz)
+        self.gcs_timeout_s, self.gcs_action = loop.gcs_timeout_s, loop.gcs_action
+        pipeline = self.vehicle.pipeline
+        pipeline.delay_compensation = loop.delay_compensation
+        if parameter.section == "weights" or parameter.name == "LOOP_CONTROLLER":
+            pipeline.controller = make_controller(loop.controller, self.store.vehicle, self.base_rate_hz,
+                                                  **self.store.weights(loop.controller))
+        self.say(mavlink.MAV_SEVERITY_INFO, f"{parameter.name} = {value:g}")
+
+    # --- missions ---------------------------------------------------------------------
+    def _plan(self, items: tuple[MissionItem, ...]) -> PlannedMission:
+        loop = self.store.loop_settings()
+        return plan_mission(items, self.store.vehicle, loop.planner or "spline",
+                            self.executive.settings.mission_speed_m_s, home=self.origin_lla)
+
+    def _check(self, items: tuple[MissionItem, ...]) -> MissionRejection | None:
+        try:
+            self._planned = {items: self._plan(items)}
+        except MissionRefused as exc:
+            return MissionRejection(mavlink.MAV_MISSION_INVALID, exc.seq, f"mission refused: {exc}")
+        return None
+
+    def _mission_changed(self) -> None:
+        items = self.missions.mission
+        planned = self._planned.get(items) if items else None
+        self.executive.set_mission(planned)
+        self._mission_version = self.missions.version
+        if planned is not None:
+            self.say(mavlink.MAV_SEVERITY_INFO, f"mission of {len(items)} items planned: {planned.length_m:.1f} m in "
+                                                f"{planned.duration_s:.1f} s")
+            for note in planned.notes:
+                self.say(mavlink.MAV_SEVERITY_NOTICE, note)
+
+    # --- sending ----------------------------------------------------------------------
+    def _send(self, messages, link: int | None = None) -> None:
+        for msg in messages:
+            self.endpoint.send(msg, link)
+
+    def say(self, severity: int, text: str) -> None:
+        self._text_id = self._text_id % 65535 + 1
+        self._send(tm.statustext(severity, text, chunk_id=self._text_id))
+
+    # --- per tick ---------------------------------------------------------------------
+    def before_tick(self, m: SensorData, state: State, now_s: float) -> None:
+        """Everything received since the last tick: missions, parameters, commands (they act at this tick)."""
+        for link, msg in self.endpoint.poll():
+            kind = msg.get_type()
+            if kind in MISSION_MESSAGES:
+                self._send(self.missions.handle(msg, now_s), link)
+            elif kind.startswith("PARAM_"):
+                self._send(self.parameters.handle(msg), link)
+            elif kind in ("COMMAND_LONG", "COMMAND_INT") and msg.target_system in (0, 1):
+                self._command(msg, link, state, m.time_usec)
+        self._send(self.missions.poll(now_s))
+        if self.missions.version != self._mission_version:
+            self._mission_changed()
+        self._gcs_failsafe(state, m.time_usec, now_s)
+
+    def _command(self, msg, link: int, state: State, time_usec: int) -> None:
+        req = decode_command(msg)
+        if req.unsupported:
+            self._send([command_ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)], link)
+            return
+        if req.refusal is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, req.refusal)
+            self._send([command_ack(msg, mavlink.MAV_RESULT_DENIED)], link)
+            return
+        if req.message_id is not None:
+            reply = self._requested(req.message_id)
+            if reply is None:
+                self.say(mavlink.MAV_SEVERITY_WARNING, "no home position yet: the vehicle has not armed")
+            self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_DENIED)], link)
+            if reply is not None:
+                self._send([reply], link)
+            return
+        altitude = None if req.altitude_m is None or self.executive.home is None else \
+            self.executive.home[2] + req.altitude_m
+        t = self.executive.command(req.event, state, time_usec, altitude_m=altitude)
+        self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if t.accepted else mavlink.MAV_RESULT_DENIED)],
+                   link)
+        self._report(t)
+
+    def _requested(self, message_id: int):
+        if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return autopilot_version(_version_tuple())
+        return self._home_message()
+
+    def _home_message(self):
+        home = self.executive.home
+        if home is None:
+            return None
+        return tm.home_position(tuple(enu_to_geodetic(home, self.origin_lla)), home)
+
+    def _report(self, t: Transition | Reached) -> None:
+        if isinstance(t, Reached):
+            if t.seq < len(self.missions.mission):
+                if t.seq > self.missions.current_seq:  # items passed without a position (takeoff, speed)
+                    self._send(self.missions.set_current(t.seq))
+                self._send(self.missions.reached(t.seq))
+            return
+        severity = mavlink.MAV_SEVERITY_INFO if t.accepted else mavlink.MAV_SEVERITY_WARNING
+        self.say(severity, t.reason if t.accepted else f"refused: {t.reason}")
+        if t.accepted and t.mode is Mode.ARMED:
+            home = self._home_message()
+            if home is not None:
+                self._send([home])
+
+    def _gcs_failsafe(self, state: State, time_usec: int, now_s: float) -> None:
+        lost = self.endpoint.gcs_lost(now_s, self.gcs_timeout_s)
+        if not lost:
+            self._gcs_lost_handled = False
+            return
+        if self._gcs_lost_handled or not self.executive.mode.airborne or self.executive.mode is Mode.LAND:
+            return
+        self._gcs_lost_handled = True
+        if self.gcs_action == "continue":
+            self.say(mavlink.MAV_SEVERITY_WARNING, "ground station lost: continuing")
+            return
+        event = Event.HOLD if self.gcs_action == "hold" else Event.LAND
+        t = self.executive.command(event, state, time_usec)
+        self.say(mavlink.MAV_SEVERITY_CRITICAL, f"ground station lost: {t.reason}")
+
+    def after_tick(self, m: SensorData, state: State, out: TickOutput, now_s: float) -> None:
+        """Reached waypoints and mode changes of this tick, then the telemetry streams due."""
+        for t in out.transitions:
+            self._report(t)
+        self._send(self.missions.mission_current(now_s))
+        due = self.rates.due(self.tick_count)
+        self.tick_count += 1
+        if due:
+            self._send([msg for stream in due for msg in self._stream(stream, m, state, out)])
+
+    def _stream(self, stream: str, m: SensorData, state: State, out: TickOutput) -> list:
+        ms = tm.time_boot_ms_from_usec(m.time_usec)
+        ex = self.executive
+        if stream == "HEARTBEAT":
+            base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if out.armed else 0)
+            status = mavlink.MAV_STATE_ACTIVE if out.mode.airborne else mavlink.MAV_STATE_STANDBY
+            return [tm.heartbeat(base, MODE_NUMBERS[out.mode], status)]
+        if stream == "SYS_STATUS":
+            return [tm.sys_status(motors_enabled=out.armed)]
+        if stream == "EXTENDED_SYS_STATE":
+            return [tm.extended_sys_state(LANDED_STATES[out.mode])]
+        if stream == "HOME_POSITION":
+            home = self._home_message()
+            return [home] if home is not None else []
+        if stream == "ATTITUDE":
+            return [tm.attitude(ms, state)]
+        if stream == "ATTITUDE_QUATERNION":
+            return [tm.attitude_quaternion(ms, state)]
+        if stream == "LOCAL_POSITION_NED":
+            return [tm.local_position_ned(ms, state)]
+        if stream == "GLOBAL_POSITION_INT":
+            return [tm.global_position_int(ms, state, self.origin_lla)]
+        if stream == "POSITION_TARGET_LOCAL_NED":
+            return [] if ex.phase is None else [tm.position_target_local_ned(ms, ex.at(m.time_usec * 1e-6))]
+        if stream == "SERVO_OUTPUT_RAW":
+            return [tm.servo_output_raw(m.time_usec, out.rotor_speed, self.omega_max_rad_s)]
+        if stream == "ACTUATOR_OUTPUT_STATUS":
+            return [tm.actuator_output_status(m.time_usec, np.asarray(out.rotor_speed))]
+        raise ValueError(f"no encoder for the telemetry stream {stream}")

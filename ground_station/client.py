@@ -1,0 +1,150 @@
+"""The ground station's session with one vehicle: connect, heartbeats, commands with their ACK.
+
+A ``Session`` listens where a vehicle sends (``udpin:127.0.0.1:14550``, QGroundControl's
+and MAVProxy's default; or ``serial:DEVICE:BAUD``), waits for the vehicle's HEARTBEAT,
+sends its own HEARTBEAT (MAV_TYPE_GCS) once a second from a background thread so that
+the vehicle knows its ground station is there, and records every message it receives in
+a ``.tlog`` when asked (``ground_station/telemetry.TlogWriter``, pymavlink's log format:
+``mavlogdump.py`` reads it).
+
+``command(...)`` sends a COMMAND_LONG and waits for its COMMAND_ACK (``timeout_s``, with
+``retries`` re-sends); a result other than ACCEPTED raises ``CommandError`` with the
+vehicle's STATUSTEXT when one came. The mode names and numbers are the vehicle's
+(``flightstack/link/commands.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Self
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.link.commands import CUSTOM_MODES
+from ground_station.mission_client import mavlink2_connection
+from ground_station.telemetry import TlogWriter
+
+
+class NoVehicle(Exception):
+    """No vehicle could be reached."""
+
+
+class CommandError(Exception):
+    """A command the vehicle refused, or did not answer: ``result`` (MAV_RESULT or None for no answer)."""
+
+    def __init__(self, message: str, result: int | None):
+        super().__init__(message)
+        self.result = result
+
+
+def link_device(spec: str) -> str:
+    """A mavutil device for a link spec: ``udpin:HOST:PORT`` as it is, ``serial:DEVICE:BAUD`` -> ``DEVICE,BAUD``."""
+    if spec.startswith("serial:"):
+        device, _, baud = spec[len("serial:"):].rpartition(":")
+        if not device or not baud.isdigit():
+            raise ValueError(f"a serial link is serial:DEVICE:BAUD, got {spec!r}")
+        return f"{device},{baud}"
+    if not spec.startswith(("udpin:", "udpout:", "tcp:")):
+        raise ValueError(f"a link is udpin:HOST:PORT, udpout:HOST:PORT or serial:DEVICE:BAUD, got {spec!r}")
+    return spec
+
+
+class Session:
+    def __init__(self, link: str = "udpin:127.0.0.1:14550", *, tlog: str | None = None,
+                 signing_key: bytes | None = None, timeout_s: float = 30.0):
+        device = link_device(link)
+        if device.startswith("/") or "," in device:
+            self.conn = mavlink2_connection(device.split(",")[0], baud=int(device.split(",")[1]))
+        else:
+            self.conn = mavlink2_connection(device)
+        if signing_key is not None:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.tlog = TlogWriter(tlog) if tlog else None
+        if self.tlog is not None:  # every message received, stamped on arrival (mavutil's UDP path logs none)
+            self.conn.message_hooks.append(lambda _conn, msg: msg.get_type() == "BAD_DATA" or self.tlog.write(msg))
+        self._stop = threading.Event()
+        self._beat = threading.Thread(target=self._heartbeats, daemon=True)
+        self.target_system, self.target_component = self._wait_for_vehicle(timeout_s)
+        self._beat.start()
+
+    def _heartbeats(self) -> None:
+        while not self._stop.wait(1.0):
+            self.conn.mav.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                                                 0, 0, mavlink.MAV_STATE_ACTIVE, 3))
+
+    def _wait_for_vehicle(self, timeout_s: float) -> tuple[int, int]:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            # the vehicle sends first; a heartbeat of ours tells a listening vehicle (serial) we are here
+            self.conn.mav.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                                                 0, 0, mavlink.MAV_STATE_ACTIVE, 3))
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+            if msg is not None and msg.type != mavlink.MAV_TYPE_GCS:
+                return msg.get_srcSystem(), msg.get_srcComponent()
+        self.close()
+        raise NoVehicle(f"no vehicle heartbeat within {timeout_s:g} s")
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._beat.is_alive():
+            self._beat.join(timeout=2.0)
+        self.conn.close()
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- state the vehicle reports --------------------------------------------------
+    def latest(self, kind: str):
+        """The last message of ``kind`` received from the vehicle, or None."""
+        return self.conn.messages.get(kind)
+
+    @property
+    def mode(self) -> str | None:
+        hb = self.conn.messages.get("HEARTBEAT")
+        if hb is None or hb.get_srcSystem() != self.target_system or hb.type == mavlink.MAV_TYPE_GCS:
+            return None
+        mode = CUSTOM_MODES.get(hb.custom_mode)
+        return mode.value if mode is not None else str(hb.custom_mode)
+
+    def pump(self, seconds: float) -> None:
+        """Receive (and log) whatever arrives for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.conn.recv_match(blocking=True, timeout=max(deadline - time.monotonic(), 0.0))
+
+    # --- commands -------------------------------------------------------------------
+    def command(self, command: int, *params: float, timeout_s: float = 1.5, retries: int = 3) -> None:
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        text = None
+        for attempt in range(retries + 1):
+            self.conn.mav.send(mavlink.MAVLink_command_long_message(self.target_system, self.target_component,
+                                                                    command, attempt, *p))
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                msg = self.conn.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True,
+                                           timeout=max(deadline - time.monotonic(), 0.0))
+                if msg is None:
+                    break
+                if msg.get_type() == "STATUSTEXT":
+                    if msg.severity <= mavlink.MAV_SEVERITY_WARNING:
+                        text = msg.text
+                    continue
+                if msg.command != command:
+                    continue
+                if msg.result == mavlink.MAV_RESULT_ACCEPTED:
+                    return
+                # the reason comes in a STATUSTEXT just before the ACK; give a late one a moment
+                late = self.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.2) if text is None else None
+                if late is not None:
+                    text = late.text
+                name = mavlink.enums["MAV_RESULT"][msg.result].name
+                cmd = mavlink.enums["MAV_CMD"][command].name
+                raise CommandError(f"{cmd} refused: {name}" + (f": {text}" if text else ""), msg.result)
+        cmd = mavlink.enums["MAV_CMD"][command].name
+        raise CommandError(f"{cmd}: no COMMAND_ACK after {retries + 1} tries of {timeout_s:g} s", None)

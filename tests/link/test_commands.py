@@ -1,0 +1,74 @@
+"""COMMAND_LONG / COMMAND_INT decoding: each supported command, its parameter checks, the rest unsupported."""
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
+from flightstack.link.hil import new_link
+from flightstack.mission.commander import Event, Mode
+
+
+def long(command, *params):
+    p = list(params) + [0.0] * (7 - len(params))
+    msg = mavlink.MAVLink_command_long_message(1, 1, command, 0, *p)
+    return new_link(255, 190).parse_buffer(msg.pack(new_link(255, 190)))[0]  # through the wire, with its source
+
+
+@pytest.mark.parametrize("command, params, event", [
+    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,), Event.ARM),
+    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,), Event.DISARM),
+    (mavlink.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, math.nan), Event.TAKEOFF),
+    (mavlink.MAV_CMD_MISSION_START, (0.0, 0.0), Event.START),
+    (mavlink.MAV_CMD_NAV_LAND, (), Event.LAND),
+    (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, (), Event.RTL),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.HOLD]), Event.HOLD),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.MISSION]), Event.START),
+])
+def test_each_command_asks_for_its_event(command, params, event):
+    req = decode_command(long(command, *params))
+    assert req.event is event and req.refusal is None and not req.unsupported
+
+
+def test_takeoff_carries_its_altitude_and_refuses_a_bad_one():
+    assert decode_command(long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.5)).altitude_m == 2.5
+    assert decode_command(long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, math.nan)).altitude_m is None
+    assert "altitude" in decode_command(long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, -3.0)).refusal
+
+
+def test_command_int_takes_its_altitude_from_z():
+    msg = mavlink.MAVLink_command_int_message(1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_CMD_NAV_TAKEOFF,
+                                              0, 0, 0, 0, 0, 0, 0, 0, 4.0)
+    msg = new_link(255, 190).parse_buffer(msg.pack(new_link(255, 190)))[0]
+    assert decode_command(msg).altitude_m == 4.0
+
+
+@pytest.mark.parametrize("command, params, words", [
+    (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.5,), "must be 1 or 0"),
+    (mavlink.MAV_CMD_MISSION_START, (3.0,), "first item only"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (0.0, 3.0), "custom mode"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1.0), "cannot be set"),
+])
+def test_bad_parameters_are_refused_with_a_reason(command, params, words):
+    assert words in decode_command(long(command, *params)).refusal
+
+
+def test_requests_and_unknown_commands():
+    req = decode_command(long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION))
+    assert req.message_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION
+    assert decode_command(long(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES)).message_id == \
+        mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    assert decode_command(long(mavlink.MAV_CMD_REQUEST_MESSAGE, 30)).unsupported  # ATTITUDE on request: not offered
+    assert decode_command(long(mavlink.MAV_CMD_DO_SET_SERVO, 1, 1500)).unsupported
+
+
+def test_the_ack_goes_back_to_the_sender_and_the_version_says_what_we_speak():
+    msg = long(mavlink.MAV_CMD_NAV_LAND)
+    ack = command_ack(msg, mavlink.MAV_RESULT_DENIED)
+    assert (ack.command, ack.result, ack.target_system, ack.target_component) == (
+        mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_DENIED, 255, 190)
+    v = autopilot_version((0, 1, 2))
+    assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert v.flight_sw_version == (1 << 16) | (2 << 8)
