@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import signal
 import sys
 
 from flightstack import __version__
@@ -147,6 +146,7 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
+    from flightstack.shutdown import stop_on_signals
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from flightstack.vehicle import Vehicle
 
@@ -204,10 +204,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"flightstack run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
-    def stop(signum, _frame):
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_signals()
     try:
         summary = loop.run()
     finally:

@@ -203,9 +203,10 @@ class VehicleLoop:
                 break
             pending["started"] = True
             c0 = time.perf_counter_ns()
+            commanded = []
             if self.ground is not None:
                 now_s, measured = time.monotonic(), state_from_measurement(m)
-                self.ground.before_tick(m, measured, now_s)
+                commanded = self.ground.before_tick(m, measured, now_s)
             cg = time.perf_counter_ns()
             out = v.tick(m)
             c1 = time.perf_counter_ns()
@@ -222,10 +223,11 @@ class VehicleLoop:
             if sched is not None:
                 sched.record_compute(compute[-1] * 1e-6)
             t_usec = self._t_usec = m.time_usec
-            for tr in out.transitions:
-                self.events.append((t_usec, tr.reason))
+            for tr in (*commanded, *out.transitions):
+                what = tr.reason if getattr(tr, "accepted", True) else f"refused: {tr.reason}"
+                self.events.append((t_usec, what))
                 if self.verbose:
-                    print(f"flightstack run: t = {t_usec * 1e-6:.3f} s: {tr.reason}", file=sys.stderr, flush=True)
+                    print(f"flightstack run: t = {t_usec * 1e-6:.3f} s: {what}", file=sys.stderr, flush=True)
             ref = v.executive.at(t_usec * 1e-6).sample.pos if v.executive.phase is not None else m.pos
             if out.mode in TRACKED:
                 errors.append(np.linalg.norm(m.pos - ref))

@@ -5,6 +5,7 @@
     gcs [--link ...] fly FILE [--log FILE.tlog] [--timeout S]
     gcs log FILE.tlog
     gcs plot FILE.tlog [--out PREFIX]
+    gcs demo [--out DIR]
 
 Exit status: 0 done, 1 the vehicle refused or did not answer (the message says which and
 why), 2 bad input (a file, an argument), 130 stopped with Ctrl-C.
@@ -169,6 +170,12 @@ def _plot(args) -> int:
     return 0
 
 
+def _demo(args) -> int:
+    from ground_station.demo import run_demo
+
+    return run_demo(args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gcs", description="The ground station: missions, parameters, flights, "
                                      "telemetry logs and plots, over MAVLink 2.")
@@ -197,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="FILE.tlog", help="where to record (default flight-DATE-TIME.tlog here)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up a phase after this long")
     p.set_defaults(func=_fly)
+
+    p = sub.add_parser("demo", help="start sitl and flightstack, fly the thesis's spiral from the ground, and "
+                                    "leave the mission, the .tlog, the figures and the logs in a folder")
+    p.add_argument("--out", type=Path, metavar="DIR", help="the folder (default demo-DATE-TIME here)")
+    p.set_defaults(func=_demo)
 
     p = sub.add_parser("log", help="summarize a .tlog: time span, tracking error, the vehicle's messages")
     p.add_argument("file", metavar="FILE.tlog")

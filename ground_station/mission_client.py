@@ -34,6 +34,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.mission.items import MissionItem
+from ground_station.link_io import VehicleClient
 
 Progress = Callable[[int, int], None]
 """progress callback: (items done, total)"""
@@ -43,8 +44,6 @@ STATUSTEXT_LEN = 50
 TEXT_GRACE_S = 0.25
 """longest wait [s] for the STATUSTEXT of a refusal whose MISSION_ACK came first"""
 
-_RECEIVED = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
-             "MISSION_ITEM", "MISSION_CURRENT", "STATUSTEXT"]
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
 
@@ -110,66 +109,22 @@ def mavlink2_connection(device: str, source_system: int = 255,
     return conn
 
 
-class _Texts:
-    """STATUSTEXTs of severity warning or worse from the vehicle, reassembled from MAVLink 2 chunks."""
-
-    def __init__(self) -> None:
-        self._order: list[int] = []
-        self._chunks: dict[int, dict[int, str]] = {}
-        self._single: dict[int, str] = {}
-        self._n = 0
-
-    def add(self, msg) -> None:
-        if msg.severity > mavlink.MAV_SEVERITY_WARNING:
-            return
-        self._n += 1
-        if getattr(msg, "id", 0) == 0:
-            self._single[self._n] = msg.text
-            self._order.append(self._n)
-            return
-        key = -int(msg.id)  # chunked texts are keyed by their id, negative to stay apart from singles
-        if key not in self._chunks:
-            self._chunks[key] = {}
-        else:
-            self._order.remove(key)
-        self._chunks[key][int(msg.chunk_seq)] = msg.text
-        self._order.append(key)
-
-    def latest(self) -> str | None:
-        """the text that arrived last (chunks in order; a missing chunk shows as '...'), None if none"""
-        if not self._order:
-            return None
-        key = self._order[-1]
-        if key > 0:
-            return self._single[key]
-        chunks = self._chunks[key]
-        parts = []
-        for i in range(max(chunks) + 1):
-            parts.append(chunks.get(i, "..."))
-        return "".join(parts)
-
-
 _DONE = object()
 
 
-class MissionClient:
+class MissionClient(VehicleClient):
     """Mission transactions with the vehicle ``target_system``/``target_component`` over ``conn``.
 
     ``timeout_s`` [s] and ``retries`` as in the spec (1.5 s, 5); ``clock`` gives seconds for the
     deadlines (monotonic).
     """
 
+    RECEIVED = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
+                "MISSION_ITEM", "MISSION_CURRENT", "STATUSTEXT")
+
     def __init__(self, conn, target_system: int = 1, target_component: int = 1, timeout_s: float = 1.5,
                  retries: int = 5, *, clock: Callable[[], float] = time.monotonic):
-        if not timeout_s > 0.0 or retries < 0:
-            raise ValueError("timeout_s must be > 0 and retries >= 0")
-        self.conn = conn
-        self.target_system = target_system
-        self.target_component = target_component
-        self.timeout_s = float(timeout_s)
-        self.retries = int(retries)
-        self._clock = clock
-        self._texts = _Texts()
+        super().__init__(conn, target_system, target_component, timeout_s, retries, clock=clock)
 
     # --- the calls --------------------------------------------------------------------------------------------------
 
@@ -290,49 +245,13 @@ class MissionClient:
 
     # --- machinery --------------------------------------------------------------------------------------------------
 
-    @property
-    def _who(self) -> str:
-        return f"{self.target_system}/{self.target_component}"
-
-    def _send(self, msg) -> None:
-        self.conn.mav.send(msg)
-
     def _request(self, seq: int):
         return mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component, seq, _MISSION)
-
-    def _addressed_to_us(self, msg) -> bool:
-        mav = self.conn.mav
-        for field, own in (("target_system", getattr(mav, "srcSystem", None)),
-                           ("target_component", getattr(mav, "srcComponent", None))):
-            target = getattr(msg, field, None)
-            if target is not None and own is not None and target not in (0, own):
-                return False
-        return True
-
-    def _recv(self, deadline_s: float):
-        """The next message from the vehicle addressed to us, before ``deadline_s``; None on timeout.
-
-        A STATUSTEXT is also collected (:meth:`_Texts.add`) before it is returned.
-        """
-        while True:
-            remaining = deadline_s - self._clock()
-            if remaining <= 0.0:
-                return None
-            msg = self.conn.recv_match(type=_RECEIVED, blocking=True, timeout=remaining)
-            if msg is None:
-                return None
-            if (msg.get_srcSystem(), msg.get_srcComponent()) != (self.target_system, self.target_component):
-                continue
-            if msg.get_type() == "STATUSTEXT":
-                self._texts.add(msg)
-                return msg
-            if self._addressed_to_us(msg):
-                return msg
 
     def _exchange(self, first, step: Callable, operation: str, waiting: Callable[[], str]) -> None:
         """Send ``first``, then feed each message to ``step`` until it returns _DONE; a message it returns is sent
         (the next request or item) and restarts the timeout; a timeout re-sends the last message sent."""
-        self._texts = _Texts()
+        self._forget_texts()
         last = first
         self._send(last)
         tries = 1
@@ -361,10 +280,7 @@ class MissionClient:
 
     def _refused(self, ack, operation: str) -> None:
         """Raise the MissionError of an error MISSION_ACK, with the vehicle's STATUSTEXT (waiting briefly for it)."""
-        text = self._texts.latest()
-        deadline_s = self._clock() + min(self.timeout_s, TEXT_GRACE_S)
-        while text is None and self._recv(deadline_s) is not None:
-            text = self._texts.latest()
+        text = self._wait_for_text(self._clock() + min(self.timeout_s, TEXT_GRACE_S), self._texts.latest)
         result = MissionResult.from_ack(ack.type)
         name = mavlink.enums["MAV_MISSION_RESULT"].get(ack.type)
         message = f"Vehicle {self._who} refused the {operation}: {name.name if name else ack.type}"

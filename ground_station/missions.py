@@ -15,6 +15,8 @@ keeps every item as it is: any command, any frame, item 0 included, and ``curren
 ``autocontinue`` as written. Items are numbered in file order, as mavwp does (the seq column is
 not used when reading). mavwp turns a command 0 at item 0 (Mission Planner's home) into
 MAV_CMD_NAV_WAYPOINT; the reader puts the file's command back, so that every command is kept.
+Both modules check, load and format the lines with the same functions
+(``flightstack.mission.wpl.scan_items``, ``load_items``, ``wpl_text``).
 
 Writing formats each float with Python's shortest round-trip form (``repr``) rather than
 ``MAVWPLoader.save``'s ``%f`` (six decimals: about 0.1 m in latitude), so that
@@ -27,72 +29,20 @@ names the line when one is to blame.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.mission.items import INT32_MAX, INT32_MIN, MissionItem, float_to_xy
+from flightstack.mission.wpl import COLUMNS, HEADER, file_name, load_items, scan_items, wpl_text
 
-HEADER = "QGC WPL 110"
-"""first line of a QGC WPL 110 file"""
-
-COLUMNS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
-           "x", "y", "z", "autocontinue")
-"""the 12 columns of an item line"""
-_INT_COLUMNS = frozenset({0, 1, 2, 3, 11})
+__all__ = ["COLUMNS", "HEADER", "MissionFileError", "read_mission_file", "write_mission_file"]
 
 
 class MissionFileError(ValueError):
     """A mission file that cannot be read or written; the message names the file (and the line)."""
-
-
-def _name(path: str | os.PathLike[str]) -> str:
-    name = os.fspath(path)
-    return name if isinstance(name, str) else os.fsdecode(name)
-
-
-def _scan(name: str, path: str | os.PathLike[str]) -> list[tuple[int, list[str]]]:
-    """Check what mavwp would choke on, naming the line; return (file line number, columns) per item."""
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise MissionFileError(f"{name}: no such mission file") from None
-    except IsADirectoryError:
-        raise MissionFileError(f"{name}: is a directory, not a mission file") from None
-    except OSError as exc:
-        raise MissionFileError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise MissionFileError(f"{name}, line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    header = lines[0].strip()
-    if header != HEADER:
-        found = "an empty file" if not raw.strip() else repr(header[:60])
-        raise MissionFileError(f"{name}, line 1: expected the header {HEADER!r}, found {found}")
-    items = []
-    for number, line in enumerate(lines[1:], start=2):
-        if line.startswith("#") or not line.strip():
-            continue
-        cols = line.split()
-        if len(cols) != len(COLUMNS):
-            raise MissionFileError(
-                f"{name}, line {number}: expected {len(COLUMNS)} columns ({' '.join(COLUMNS)}), found {len(cols)}")
-        for i, col in enumerate(cols):
-            kind = int if i in _INT_COLUMNS else float
-            try:
-                kind(col)
-            except ValueError:
-                what = "an integer" if kind is int else "a number"
-                raise MissionFileError(
-                    f"{name}, line {number}: column {i + 1} ({COLUMNS[i]}) is not {what}: {col!r}") from None
-        items.append((number, cols))
-    return items
 
 
 def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
@@ -102,18 +52,10 @@ def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
     with the wrong number of columns, a column that is not a number, a value out of its field's
     range.
     """
-    name = _name(path)
-    lines = _scan(name, path)
-    loader = mavwp.MAVWPLoader()
-    try:
-        loader.load(os.fspath(path))
-    except (mavwp.MAVWPError, ValueError, UnicodeError, OSError) as exc:
-        raise MissionFileError(f"{name}: mavwp cannot load it: {getattr(exc, 'message', exc)}") from None
-    if loader.count() != len(lines):
-        raise MissionFileError(f"{name}: mavwp read {loader.count()} items where {len(lines)} item lines were found")
+    name = file_name(path)
+    lines = scan_items(name, path, error=MissionFileError, what="mission file")
     items = []
-    for i, (number, cols) in enumerate(lines):
-        w = loader.item(i)
+    for (number, cols), w in zip(lines, load_items(name, path, len(lines), error=MissionFileError), strict=True):
         try:
             items.append(MissionItem(
                 seq=w.seq, frame=w.frame, command=int(cols[3]),  # the file's command (mavwp may rewrite a 0)
@@ -125,10 +67,6 @@ def read_mission_file(path: str | os.PathLike[str]) -> list[MissionItem]:
     return items
 
 
-def _fmt(v: float) -> str:
-    return "nan" if math.isnan(v) else repr(float(v))
-
-
 def write_mission_file(path: str | os.PathLike[str], items: Sequence[MissionItem]) -> None:
     """Write ``items`` (numbered 0..n-1 in order, mission type MISSION) as a QGC WPL 110 file, exactly.
 
@@ -136,7 +74,7 @@ def write_mission_file(path: str | os.PathLike[str], items: Sequence[MissionItem
     and the lines are formatted here (see the module docstring). Raises :class:`MissionFileError`
     for items that cannot be written and for a file that cannot be.
     """
-    name = _name(path)
+    name = file_name(path)
     loader = mavwp.MAVWPLoader()
     for i, it in enumerate(items):
         if it.seq != i:
@@ -149,16 +87,9 @@ def write_mission_file(path: str | os.PathLike[str], items: Sequence[MissionItem
         loader.add(mavlink.MAVLink_mission_item_message(
             0, 0, it.seq, it.frame, it.command, it.current, it.autocontinue,
             it.param1, it.param2, it.param3, it.param4, it.x_value, it.y_value, it.z, it.mission_type))
-    out = [HEADER]
-    for i in range(loader.count()):
-        w = loader.item(i)
-        out.append("\t".join([
-            str(w.seq), str(w.current), str(w.frame), str(w.command),
-            _fmt(w.param1), _fmt(w.param2), _fmt(w.param3), _fmt(w.param4),
-            _fmt(w.x), _fmt(w.y), _fmt(w.z), str(w.autocontinue),
-        ]))
+    text = wpl_text(loader)
     try:
         with open(path, "w", encoding="utf-8", newline="\n") as f:
-            f.write("\n".join(out) + "\n")
+            f.write(text)
     except OSError as exc:
         raise MissionFileError(f"{name}: cannot write the file: {exc.strerror or exc}") from None

@@ -40,7 +40,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from ground_station.mission_client import _Texts
+from ground_station.link_io import VehicleClient
 
 Progress = Callable[[int, int], None]
 """progress callback: (parameters received, total)"""
@@ -49,7 +49,6 @@ TEXT_GRACE_S = 0.25
 """longest wait [s] for the STATUSTEXT explaining a refusal, or for the PARAM_VALUE after a STATUSTEXT"""
 PARAM_ID_CHARS = 16
 
-_RECEIVED = ["PARAM_VALUE", "STATUSTEXT"]
 _REAL_TYPES = (mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_REAL64)
 
 
@@ -99,32 +98,26 @@ def decode_value(param_value: float, param_type: int) -> int | float:
     return int(x)
 
 
-class ParamClient:
+class ParamClient(VehicleClient):
     """Parameter calls to the vehicle ``target_system``/``target_component`` over ``conn``.
 
     ``timeout_s`` [s] is the wait for an answer before a request is repeated, ``retries`` the
     number of repeats; ``clock`` gives seconds for the deadlines (monotonic).
     """
 
+    RECEIVED = ("PARAM_VALUE", "STATUSTEXT")
+
     def __init__(self, conn, target_system: int = 1, target_component: int = 1, timeout_s: float = 1.0,
                  retries: int = 3, *, clock: Callable[[], float] = time.monotonic):
-        if not timeout_s > 0.0 or retries < 0:
-            raise ValueError("timeout_s must be > 0 and retries >= 0")
-        self.conn = conn
-        self.target_system = target_system
-        self.target_component = target_component
-        self.timeout_s = float(timeout_s)
-        self.retries = int(retries)
+        super().__init__(conn, target_system, target_component, timeout_s, retries, clock=clock)
         self.types: dict[str, int] = {}
         """the MAV_PARAM_TYPE of each parameter seen (from list, get and set)"""
-        self._clock = clock
-        self._texts = _Texts()
 
     # --- the calls --------------------------------------------------------------------------------------------------
 
     def list(self, progress: Progress | None = None) -> dict[str, tuple[int | float, int]]:
         """Every parameter of the vehicle: name -> (value, MAV_PARAM_TYPE), in index order. Raises ParamError."""
-        self._texts = _Texts()
+        self._forget_texts()
         got: dict[int, tuple[str, int | float, int]] = {}
         count: int | None = None
         self._send(mavlink.MAVLink_param_request_list_message(self.target_system, self.target_component))
@@ -193,13 +186,6 @@ class ParamClient:
 
     # --- machinery --------------------------------------------------------------------------------------------------
 
-    @property
-    def _who(self) -> str:
-        return f"{self.target_system}/{self.target_component}"
-
-    def _send(self, msg) -> None:
-        self.conn.mav.send(msg)
-
     def _read_message(self, name: str, index: int):
         return mavlink.MAVLink_param_request_read_message(self.target_system, self.target_component,
                                                           name.encode("ascii"), index)
@@ -209,22 +195,6 @@ class ParamClient:
         self.types[name] = int(msg.param_type)
         return name
 
-    def _recv(self, deadline_s: float):
-        """The next PARAM_VALUE or STATUSTEXT from the target before ``deadline_s`` (a text is also collected);
-        None on timeout."""
-        while True:
-            remaining = deadline_s - self._clock()
-            if remaining <= 0.0:
-                return None
-            msg = self.conn.recv_match(type=_RECEIVED, blocking=True, timeout=remaining)
-            if msg is None:
-                return None
-            if (msg.get_srcSystem(), msg.get_srcComponent()) != (self.target_system, self.target_component):
-                continue
-            if msg.get_type() == "STATUSTEXT":
-                self._texts.add(msg)
-            return msg
-
     def _text_about(self, name: str) -> str | None:
         """The latest warning text from the vehicle if it names ``name`` (as a whole word), else None."""
         text = self._texts.latest()
@@ -233,17 +203,13 @@ class ParamClient:
         return None
 
     def _wait_text(self, name: str) -> str | None:
-        deadline_s = self._clock() + min(self.timeout_s, TEXT_GRACE_S)
-        text = self._text_about(name)
-        while text is None and self._recv(deadline_s) is not None:
-            text = self._text_about(name)
-        return text
+        return self._wait_for_text(self._clock() + min(self.timeout_s, TEXT_GRACE_S), lambda: self._text_about(name))
 
     def _await_value(self, name: str, request, operation: str):
         """Send ``request`` until the PARAM_VALUE of ``name`` arrives (re-sent after each timeout, ``retries`` times);
         a text naming ``name`` without that PARAM_VALUE within TEXT_GRACE_S raises UNKNOWN."""
         _check_name(name)
-        self._texts = _Texts()
+        self._forget_texts()
         self._send(request)
         tries = 1
         deadline_s = self._clock() + self.timeout_s

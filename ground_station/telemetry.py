@@ -27,6 +27,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.model.frames import ned_to_enu
+from ground_station.link_io import StatusLine, StatusTexts
 
 __all__ = ["FlightLog", "StatusLine", "TelemetryLogError", "TlogWriter", "read_flight_log"]
 
@@ -40,7 +41,6 @@ _V2_SIGNATURE = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 _POSITION_IGNORED = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
                      | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
 _ROTORS = 4
-_STATUSTEXT_CHARS = 50
 
 
 class TelemetryLogError(ValueError):
@@ -51,17 +51,6 @@ def _frozen(a, dtype=float) -> np.ndarray:
     arr = np.array(a, dtype=dtype)
     arr.setflags(write=False)
     return arr
-
-
-@dataclass(frozen=True)
-class StatusLine:
-    """One STATUSTEXT line, its chunks joined."""
-
-    time_s: float
-    """vehicle time [s since boot] of its first chunk"""
-    severity: int
-    """MAV_SEVERITY (0 emergency .. 7 debug)"""
-    text: str
 
 
 @dataclass(frozen=True, eq=False)
@@ -267,10 +256,6 @@ def _match_reference(pos_ms: np.ndarray, ref_ms: np.ndarray, ref_pos: np.ndarray
     return out
 
 
-def _join_chunks(chunks: dict[int, str]) -> str:
-    return "".join(chunks[k] for k in sorted(chunks))
-
-
 def read_flight_log(path: str | os.PathLike, *, system_id: int | None = None,
                     max_reference_gap_s: float = 0.5) -> FlightLog:
     """Read a ``.tlog`` into a ``FlightLog`` of the vehicle ``system_id``.
@@ -303,7 +288,7 @@ def read_flight_log(path: str | os.PathLike, *, system_id: int | None = None,
     pos_ms, pos, vel, ref_ms, ref = [], [], [], [], []
     att_t, att, rot_t, rot, mis_t, mis, hb_t, hb = [], [], [], [], [], [], [], []
     status: list[StatusLine] = []
-    pending: dict[int, tuple[float, int, dict[int, str]]] = {}
+    texts = StatusTexts()
     now = first_time
     for msg, t in zip(messages, times, strict=True):
         now = now if t is None else t
@@ -329,15 +314,10 @@ def read_flight_log(path: str | os.PathLike, *, system_id: int | None = None,
             hb_t.append(now)
             hb.append((msg.base_mode, msg.custom_mode, msg.system_status))
         elif kind == "STATUSTEXT":
-            if msg.id == 0:
-                status.append(StatusLine(now, msg.severity, msg.text))
-                continue
-            start, severity, chunks = pending.setdefault(msg.id, (now, msg.severity, {}))
-            chunks[msg.chunk_seq] = msg.text
-            if len(msg.text) < _STATUSTEXT_CHARS:  # a null in the text: the last chunk
-                status.append(StatusLine(start, severity, _join_chunks(chunks)))
-                del pending[msg.id]
-    status.extend(StatusLine(s, sev, _join_chunks(c)) for s, sev, c in pending.values())  # never closed
+            line = texts.add(msg, now)
+            if line is not None:
+                status.append(line)
+    status.extend(texts.unfinished())  # a chunk never arrived
 
     if not pos_ms:
         raise TelemetryLogError(f"telemetry log {path} has no LOCAL_POSITION_NED from system {system_id}")

@@ -136,13 +136,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import signal
-
     import numpy as np
 
     from flightstack.estimation.noise import SensorNoise
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
+    from flightstack.shutdown import stop_on_signals
     from flightstack.trajectory.yaw import initial_yaw
     from sitl.impairment import LinkImpairment
     from sitl.server import SitlServer
@@ -171,10 +170,7 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"sitl serve: {exc}", file=sys.stderr)
         return 2
 
-    def stop(signum, _frame):
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_signals()
     try:
         mode = "real time" if args.realtime else "lockstep"
         print(f"sitl serve: {mode} on 127.0.0.1:{server.port} at {args.rate:g} Hz, waiting for the vehicle",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import socket
 import subprocess
 import sys
@@ -38,6 +39,19 @@ def _wait(proc: subprocess.Popen, timeout_s: float, progress) -> tuple[str, str]
             if time.monotonic() - start >= timeout_s:
                 raise
             progress(time.monotonic() - start)
+
+
+def stop_processes(procs: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """SIGTERM each still running (the last started first: the vehicle tells the sitl it is done), then kill
+    what has not ended within ``grace_s``."""
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 600.0, progress=None) -> Finished:

@@ -34,7 +34,7 @@ import os
 import socket
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Self
 
 import serial
@@ -298,24 +298,28 @@ class _SerialTransport:
         self.port.close()
 
 
-@dataclass
-class _Counters:
-    """The endpoint's own counters of one link (``LinkStats`` adds pymavlink's)."""
+_PYMAVLINK_COUNTS = ("good_signature", "unsigned_accepted")
+"""the ``LinkStats`` fields read from pymavlink's signing state"""
+_OWN_COUNTS = tuple(f.name for f in fields(LinkStats) if f.name not in _PYMAVLINK_COUNTS)
 
-    received: int = 0
-    sent: int = 0
-    send_failed: int = 0
-    receive_failed: int = 0
-    corrupt: int = 0
-    corrupt_bytes: int = 0
-    unknown: int = 0
-    rejected_unsigned: int = 0
-    bad_signature: int = 0
-    replayed: int = 0
+
+class _Counters:
+    """The endpoint's own counters of one link: every ``LinkStats`` field but pymavlink's, from 0."""
+
+    __slots__ = _OWN_COUNTS
+
+    def __init__(self) -> None:
+        for name in _OWN_COUNTS:
+            setattr(self, name, 0)
 
     @property
     def signing_rejections(self) -> int:
         return self.rejected_unsigned + self.bad_signature + self.replayed
+
+    def snapshot(self, signing) -> LinkStats:
+        """These counters and pymavlink's ``signing`` state's (``MAVLinkSigning``) as a ``LinkStats``."""
+        return LinkStats(**{name: getattr(self, name) for name in _OWN_COUNTS},
+                         good_signature=signing.goodsig_count, unsigned_accepted=signing.unsigned_count)
 
 
 class _Link:
@@ -571,15 +575,7 @@ class GcsEndpoint:
     @property
     def stats(self) -> tuple[LinkStats, ...]:
         """Per link, a snapshot of its counters (``LinkStats``)."""
-        out = []
-        for link in self._links:
-            c, s = link.counters, link.mav.signing
-            out.append(LinkStats(
-                received=c.received, sent=c.sent, send_failed=c.send_failed, receive_failed=c.receive_failed,
-                corrupt=c.corrupt, corrupt_bytes=c.corrupt_bytes, unknown=c.unknown,
-                good_signature=s.goodsig_count, unsigned_accepted=s.unsigned_count,
-                rejected_unsigned=c.rejected_unsigned, bad_signature=c.bad_signature, replayed=c.replayed))
-        return tuple(out)
+        return tuple(link.counters.snapshot(link.mav.signing) for link in self._links)
 
     def mav(self, link: int) -> mavlink.MAVLink:
         """Link ``link``'s pymavlink object (its counters and signing state), for inspection."""

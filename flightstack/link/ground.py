@@ -130,8 +130,11 @@ class GroundLink:
         self._send(tm.statustext(severity, text, chunk_id=self._text_id))
 
     # --- per tick ---------------------------------------------------------------------
-    def before_tick(self, m: SensorData, state: State, now_s: float) -> None:
-        """Everything received since the last tick: missions, parameters, commands (they act at this tick)."""
+    def before_tick(self, m: SensorData, state: State, now_s: float) -> list[Transition]:
+        """Everything received since the last tick: missions, parameters, commands (they act at this tick).
+
+        Returns the transitions the commands (and the GCS-loss failsafe) made, accepted or refused."""
+        self._made: list[Transition] = []
         for link, msg in self.endpoint.poll():
             kind = msg.get_type()
             if kind in MISSION_MESSAGES:
@@ -144,6 +147,7 @@ class GroundLink:
         if self.missions.version != self._mission_version:
             self._mission_changed()
         self._gcs_failsafe(state, m.time_usec, now_s)
+        return self._made
 
     def _command(self, msg, link: int, state: State, time_usec: int) -> None:
         req = decode_command(msg)
@@ -168,6 +172,7 @@ class GroundLink:
         self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if t.accepted else mavlink.MAV_RESULT_DENIED)],
                    link)
         self._report(t)
+        self._made.append(t)
 
     def _requested(self, message_id: int):
         if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
@@ -208,6 +213,7 @@ class GroundLink:
         event = Event.HOLD if self.gcs_action == "hold" else Event.LAND
         t = self.executive.command(event, state, time_usec)
         self.say(mavlink.MAV_SEVERITY_CRITICAL, f"ground station lost: {t.reason}")
+        self._made.append(t)
 
     def after_tick(self, m: SensorData, state: State, out: TickOutput, now_s: float) -> None:
         """Reached waypoints and mode changes of this tick, then the telemetry streams due."""

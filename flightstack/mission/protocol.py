@@ -61,6 +61,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightstack.link.telemetry import STATUSTEXT_CHUNK_CHARS, statustext
 from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection, validate_item, validate_mission
 
 MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | None]
@@ -69,7 +70,7 @@ MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | None]
 Partner = tuple[int, int]
 """(system id, component id) of the other end of a transaction"""
 
-STATUSTEXT_LEN = 50
+STATUSTEXT_LEN = STATUSTEXT_CHUNK_CHARS
 """characters in one STATUSTEXT"""
 
 MISSION_MESSAGES = frozenset({
@@ -425,12 +426,7 @@ class MissionServer:
 
     def _statustext(self, severity: int, text: str) -> list:
         """``text`` as one STATUSTEXT, or as chunks sharing a non-zero id when longer than 50 characters
-        (the last chunk shorter than 50, an empty one if need be, marks the end)."""
-        raw = text.encode("ascii", errors="replace")
-        if len(raw) <= STATUSTEXT_LEN:
-            return [mavlink.MAVLink_statustext_message(severity, raw, 0, 0)]
-        self._text_id = self._text_id % 0xFFFF + 1
-        chunks = [raw[i:i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
-        if len(chunks[-1]) == STATUSTEXT_LEN:
-            chunks.append(b"")
-        return [mavlink.MAVLink_statustext_message(severity, c, self._text_id, i) for i, c in enumerate(chunks)]
+        (:func:`~flightstack.link.telemetry.statustext`); each long text takes the next id."""
+        if len(text) > STATUSTEXT_LEN:
+            self._text_id = self._text_id % 0xFFFF + 1
+        return statustext(severity, text, chunk_id=self._text_id)

@@ -100,8 +100,9 @@ DUPLICATE_TOLERANCE_M = 1e-6
 """consecutive waypoints closer than this [m] (in world ENU) count as the same point"""
 
 _HOME_HINT = "pass --home LAT,LON,ALT (degrees, degrees, metres above mean sea level)"
-_COLUMNS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
-            "x", "y", "z", "autocontinue")
+COLUMNS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
+           "x", "y", "z", "autocontinue")
+"""the 12 columns of an item line"""
 _INT_COLUMNS = frozenset({0, 1, 2, 3, 11})
 
 
@@ -189,58 +190,72 @@ def _enum_name(enum: str, value: int) -> str:
     return entry.name if entry is not None else f"unknown {enum} {value}"
 
 
-def _scan(name: str, path: str | os.PathLike[str]) -> list[int]:
-    """Check what mavwp would choke on, with line numbers; return the file line number of each item."""
+def file_name(path: str | os.PathLike[str]) -> str:
+    """``path`` as the text that starts an error message (a bytes path decoded)."""
+    name = os.fspath(path)
+    return name if isinstance(name, str) else os.fsdecode(name)
+
+
+def scan_items(name: str, path: str | os.PathLike[str], *, error: type[ValueError] = WaypointFileError,
+               what: str = "waypoint file") -> list[tuple[int, list[str]]]:
+    """Check what mavwp would choke on, naming the line; return (file line number, columns) of each item line.
+
+    The problems raise ``error`` (a ValueError class taking the message) starting with ``name``;
+    ``what`` names the kind of file in the messages of a missing file or a directory.
+    """
     try:
         raw = Path(path).read_bytes()
     except FileNotFoundError:
-        raise WaypointFileError(f"{name}: no such waypoint file") from None
+        raise error(f"{name}: no such {what}") from None
     except IsADirectoryError:
-        raise WaypointFileError(f"{name}: is a directory, not a waypoint file") from None
+        raise error(f"{name}: is a directory, not a {what}") from None
     except OSError as exc:
-        raise WaypointFileError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
+        raise error(f"{name}: cannot read the file: {exc.strerror or exc}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
-        raise WaypointFileError(
+        raise error(
             f"{name}, line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
         ) from None
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     header = lines[0].strip()
     if header != HEADER:
         found = "an empty file" if not raw.strip() else repr(header[:60])
-        raise WaypointFileError(f"{name}, line 1: expected the header {HEADER!r}, found {found}")
-    item_lines = []
+        raise error(f"{name}, line 1: expected the header {HEADER!r}, found {found}")
+    items = []
     for number, line in enumerate(lines[1:], start=2):
         if line.startswith("#") or not line.strip():
             continue
         cols = line.split()
-        if len(cols) != len(_COLUMNS):
-            raise WaypointFileError(
-                f"{name}, line {number}: expected {len(_COLUMNS)} columns ({' '.join(_COLUMNS)}), found {len(cols)}"
+        if len(cols) != len(COLUMNS):
+            raise error(
+                f"{name}, line {number}: expected {len(COLUMNS)} columns ({' '.join(COLUMNS)}), found {len(cols)}"
             )
         for i, col in enumerate(cols):
             kind = int if i in _INT_COLUMNS else float
             try:
                 kind(col)
             except ValueError:
-                what = "an integer" if kind is int else "a number"
-                raise WaypointFileError(
-                    f"{name}, line {number}: column {i + 1} ({_COLUMNS[i]}) is not {what}: {col!r}"
+                what_col = "an integer" if kind is int else "a number"
+                raise error(
+                    f"{name}, line {number}: column {i + 1} ({COLUMNS[i]}) is not {what_col}: {col!r}"
                 ) from None
-        item_lines.append(number)
-    return item_lines
+        items.append((number, cols))
+    return items
 
 
-def _load_items(name: str, path: str | os.PathLike[str], count: int) -> list:
+def load_items(name: str, path: str | os.PathLike[str], count: int, *,
+               error: type[ValueError] = WaypointFileError) -> list:
+    """The items of the file as ``mavwp.MAVWPLoader.load`` reads them; ``count`` is :func:`scan_items`'s number of
+    item lines, which mavwp must agree with. Problems raise ``error`` starting with ``name``."""
     loader = mavwp.MAVWPLoader()
     try:
         loader.load(os.fspath(path))
     except (mavwp.MAVWPError, ValueError, UnicodeError, OSError) as exc:
-        raise WaypointFileError(f"{name}: mavwp cannot load it: {getattr(exc, 'message', exc)}") from None
+        raise error(f"{name}: mavwp cannot load it: {getattr(exc, 'message', exc)}") from None
     if loader.count() != count:  # the scan and mavwp disagree on what an item line is
-        raise WaypointFileError(f"{name}: mavwp read {loader.count()} items where {count} item lines were found")
+        raise error(f"{name}: mavwp read {loader.count()} items where {count} item lines were found")
     return [loader.item(i) for i in range(loader.count())]
 
 
@@ -252,10 +267,9 @@ def load_waypoints(path: str | os.PathLike[str], home: Sequence[float] | None = 
     convention, the frames and the yaw). Local files ignore ``home``. Raises
     :class:`WaypointFileError` naming the file and line for every problem.
     """
-    name = os.fspath(path)
-    name = name if isinstance(name, str) else os.fsdecode(name)
-    lines = _scan(name, path)
-    items = _load_items(name, path, len(lines))
+    name = file_name(path)
+    lines = [number for number, _ in scan_items(name, path)]
+    items = load_items(name, path, len(lines))
 
     def where(i: int) -> str:
         return f"{name}, line {lines[i]} (item {i + 1})"
@@ -339,10 +353,6 @@ def _mission_item(seq: int, frame: int, heading_deg: float, x: float, y: float, 
     return cls(*args)
 
 
-def _fmt(v: float) -> str:
-    return repr(float(v))
-
-
 def write_waypoints(
     path: str | os.PathLike[str],
     positions_enu: ArrayLike,
@@ -398,6 +408,17 @@ def write_waypoints(
     for (x, y, z), hdg in zip(coords, heading, strict=True):
         loader.add(_mission_item(loader.count(), code, float(hdg), float(x), float(y), float(z)))
 
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(wpl_text(loader))
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))  # NaN: 'nan', as mavwp writes it and reads it back
+
+
+def wpl_text(loader: mavwp.MAVWPLoader) -> str:
+    """The QGC WPL 110 text of ``loader``'s items: the header, then one tab-separated line per item, floats in
+    shortest round-trip form (see the module docstring), a newline after each line."""
     out = [HEADER]
     for i in range(loader.count()):
         w = loader.item(i)
@@ -406,5 +427,4 @@ def write_waypoints(
             _fmt(w.param1), _fmt(w.param2), _fmt(w.param3), _fmt(w.param4),
             _fmt(w.x), _fmt(w.y), _fmt(w.z), str(w.autocontinue),
         ]))
-    with open(path, "w", encoding="utf-8", newline="\n") as f:
-        f.write("\n".join(out) + "\n")
+    return "\n".join(out) + "\n"

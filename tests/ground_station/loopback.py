@@ -100,29 +100,15 @@ class MemoryLink:
         return self._pop(types)
 
 
-def _close(*socks: socket.socket) -> None:
-    for s in socks:
-        s.close()
+class _SocketThread:
+    """A daemon thread calling ``_tick`` until ``stop()``, which joins it and closes ``sockets``; a context manager
+    that starts it. An exception ends the thread and is kept in ``error`` for the test to report."""
 
-
-class VehicleLoop:
-    """``server`` behind a UDP socket on 127.0.0.1 (``port``), run by a thread on the wall clock."""
-
-    def __init__(self, server: MissionServer, period_s: float = 0.002):
-        self.server = server
-        self.period_s = period_s
+    def __init__(self, name: str, *sockets: socket.socket):
         self.error: BaseException | None = None
-        self.lock = threading.Lock()
-        """held while the thread touches the server; take it to read the server from a test"""
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.bind(("127.0.0.1", 0))
-        self.port = self._sock.getsockname()[1]
-        self._mav = mavlink.MAVLink(None, srcSystem=server.system_id, srcComponent=server.component_id)
-        self._parser = mavlink.MAVLink(None)
-        self._parser.robust_parsing = True
-        self._peers: dict[tuple[int, int], tuple[str, int]] = {}
+        self._sockets = sockets
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="vehicle-loop", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
 
     def __enter__(self) -> Self:
         self._thread.start()
@@ -135,7 +121,37 @@ class VehicleLoop:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
-        _close(self._sock)
+        for sock in self._sockets:
+            sock.close()
+
+    def _tick(self) -> None:
+        raise NotImplementedError
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._tick()
+        except Exception as exc:  # kept for the test to report, and shown by the thread's excepthook
+            self.error = exc
+            raise
+
+
+class VehicleLoop(_SocketThread):
+    """``server`` behind a UDP socket on 127.0.0.1 (``port``), run by a thread on the wall clock."""
+
+    def __init__(self, server: MissionServer, period_s: float = 0.002):
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        super().__init__("vehicle-loop", self._sock)
+        self.server = server
+        self.period_s = period_s
+        self.lock = threading.Lock()
+        """held while the thread touches the server; take it to read the server from a test"""
+        self._sock.bind(("127.0.0.1", 0))
+        self.port = self._sock.getsockname()[1]
+        self._mav = mavlink.MAVLink(None, srcSystem=server.system_id, srcComponent=server.component_id)
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self._peers: dict[tuple[int, int], tuple[str, int]] = {}
 
     def _send(self, msgs: list, reply_to: tuple[str, int] | None) -> None:
         for msg in msgs:
@@ -150,26 +166,21 @@ class VehicleLoop:
             for dest in dests:
                 self._sock.sendto(buf, dest)
 
-    def _run(self) -> None:
-        try:
-            while not self._stop.is_set():
-                ready, _, _ = select.select([self._sock], [], [], self.period_s)
-                now_s = time.monotonic()
-                with self.lock:
-                    if ready:
-                        data, addr = self._sock.recvfrom(65536)
-                        for msg in self._parser.parse_buffer(data) or []:
-                            if msg.get_type() != "BAD_DATA":
-                                self._peers[(msg.get_srcSystem(), msg.get_srcComponent())] = addr
-                                self._send(self.server.handle(msg, now_s), addr)
-                    self._send(self.server.poll(now_s), None)
-                    self._send(self.server.mission_current(now_s), None)
-        except Exception as exc:  # kept for the test to report, and shown by the thread's excepthook
-            self.error = exc
-            raise
+    def _tick(self) -> None:
+        ready, _, _ = select.select([self._sock], [], [], self.period_s)
+        now_s = time.monotonic()
+        with self.lock:
+            if ready:
+                data, addr = self._sock.recvfrom(65536)
+                for msg in self._parser.parse_buffer(data) or []:
+                    if msg.get_type() != "BAD_DATA":
+                        self._peers[(msg.get_srcSystem(), msg.get_srcComponent())] = addr
+                        self._send(self.server.handle(msg, now_s), addr)
+            self._send(self.server.poll(now_s), None)
+            self._send(self.server.mission_current(now_s), None)
 
 
-class LossyProxy:
+class LossyProxy(_SocketThread):
     """A UDP proxy on 127.0.0.1 (``port`` for the client) to the vehicle at ``vehicle_port``.
 
     Each datagram, each way, is impaired with probability ``rate``: dropped, duplicated, or held
@@ -178,34 +189,19 @@ class LossyProxy:
     """
 
     def __init__(self, vehicle_port: int, rate: float = 0.2, seed: int = 1, hold_s: float = 0.005):
+        self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        super().__init__("lossy-proxy", self._front, self._back)
         self.rate = rate
         self.hold_s = hold_s
         self.counts: Counter = Counter()
-        self.error: BaseException | None = None
         self._rng = random.Random(seed)
         self._vehicle = ("127.0.0.1", vehicle_port)
         self._client: tuple[str, int] | None = None
-        self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._front.bind(("127.0.0.1", 0))
         self._back.bind(("127.0.0.1", 0))
         self.port = self._front.getsockname()[1]
         self._held: dict[str, list[tuple[float, bytes]]] = {"up": [], "down": []}
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="lossy-proxy", daemon=True)
-
-    def __enter__(self) -> Self:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=5.0)
-        _close(self._front, self._back)
 
     def _emit(self, direction: str, data: bytes) -> None:
         if direction == "up":
@@ -229,23 +225,18 @@ class LossyProxy:
         for _, old in held:  # what was held back goes out after this datagram
             self._emit(direction, old)
 
-    def _run(self) -> None:
-        try:
-            while not self._stop.is_set():
-                ready, _, _ = select.select([self._front, self._back], [], [], 0.002)
-                now_s = time.monotonic()
-                for sock in ready:
-                    data, addr = sock.recvfrom(65536)
-                    if sock is self._front:
-                        self._client = addr
-                        self._forward("up", data, now_s)
-                    else:
-                        self._forward("down", data, now_s)
-                for direction, held in self._held.items():
-                    due = [d for t, d in held if t <= now_s]
-                    self._held[direction] = [(t, d) for t, d in held if t > now_s]
-                    for data in due:
-                        self._emit(direction, data)
-        except Exception as exc:  # kept for the test to report, and shown by the thread's excepthook
-            self.error = exc
-            raise
+    def _tick(self) -> None:
+        ready, _, _ = select.select([self._front, self._back], [], [], 0.002)
+        now_s = time.monotonic()
+        for sock in ready:
+            data, addr = sock.recvfrom(65536)
+            if sock is self._front:
+                self._client = addr
+                self._forward("up", data, now_s)
+            else:
+                self._forward("down", data, now_s)
+        for direction, held in self._held.items():
+            due = [d for t, d in held if t <= now_s]
+            self._held[direction] = [(t, d) for t, d in held if t > now_s]
+            for data in due:
+                self._emit(direction, data)

@@ -5,7 +5,6 @@ Every process binds 127.0.0.1, runs under a timeout and is stopped in the fixtur
 
 import dataclasses
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -18,7 +17,7 @@ from flightstack.link.gcs import signing_key_from_passphrase
 from flightstack.link.hil import new_link
 from ground_station.missions import read_mission_file
 from ground_station.telemetry import read_flight_log
-from sitl.processes import free_port
+from sitl.processes import free_port, stop_processes
 
 SQUARE = """QGC WPL 110
 0\t0\t4\t22\t0\t0\t0\tnan\t0\t0\t2.5\t1
@@ -31,7 +30,7 @@ TIMEOUT_S = 120
 
 
 def start(*args):
-    return subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen([sys.executable, "-m", *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 @pytest.fixture
@@ -49,14 +48,7 @@ def stack(tmp_path):
     try:
         yield launch
     finally:
-        for p in reversed(procs):  # the vehicle first: it tells the sitl it is done
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.communicate(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.communicate()
+        stop_processes(procs)
 
 
 def as_wire(items):
@@ -116,9 +108,8 @@ def test_with_signing_required_an_unsigned_command_is_rejected_and_a_signed_one_
     from ground_station.client import CommandError, Session
 
     link = stack("--signing-key", "open sesame", "--require-signing")
-    with Session(link, timeout_s=20) as unsigned:
-        with pytest.raises(CommandError, match="no COMMAND_ACK"):
-            unsigned.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, timeout_s=0.5, retries=1)
+    with Session(link, timeout_s=20) as unsigned, pytest.raises(CommandError, match="no COMMAND_ACK"):
+        unsigned.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, timeout_s=0.5, retries=1)
     with Session(link, signing_key=signing_key_from_passphrase("open sesame"), timeout_s=20) as signed:
         signed.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)  # raises if refused or unanswered
         signed.pump(1.5)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.link.parameters import INT32, REAL32, ParameterServer, ParameterStore, disarmed_only
+from flightstack.link.parameter_table import INT32, REAL32
+from flightstack.link.parameters import ParameterServer, ParameterStore, disarmed_only
 from ground_station.param_client import ParamClient, ParamError, ParamFailure, decode_value
 from tests.ground_station.loopback import MemoryLink
 

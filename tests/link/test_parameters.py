@@ -15,21 +15,19 @@ from flightstack.config import CONTROLLER_NAMES, GCS_ACTIONS, PLANNER_NAMES, Con
 from flightstack.control.feedback_lin import ERROR_NAMES
 from flightstack.control.geometric import Geometric
 from flightstack.control.registry import CONTROLLERS, controller_class, make_controller
-from flightstack.link import parameters as params_module
-from flightstack.link.parameters import (
+from flightstack.link import parameter_table as table_module
+from flightstack.link.parameter_table import (
     EXCLUDED_FIELDS,
     INT32,
     PARAM_CAPABILITIES,
     REAL32,
     SECTION_SETTINGS,
     Parameter,
-    ParameterServer,
-    ParameterStore,
     controller_keywords,
-    disarmed_only,
     parameter_markdown,
     parameter_table,
 )
+from flightstack.link.parameters import ParameterServer, ParameterStore, disarmed_only
 from flightstack.link.telemetry import TelemetryRates
 from flightstack.mission.flight import FlightSettings
 from flightstack.params import VehicleParams
@@ -101,14 +99,14 @@ def test_a_new_field_without_a_parameter_is_caught(table):
 
 @pytest.mark.timeout(60)
 def test_every_controller_keyword_is_covered_element_by_element(table):
-    assert params_module.EXCLUDED_KEYWORDS == {"lqg": ("noise", "process_noise")}
+    assert table_module.EXCLUDED_KEYWORDS == {"lqg": ("noise", "process_noise")}
     for controller in CONTROLLERS:
         mine = [p for p in table if p.section == "weights" and p.controller == controller]
         keywords = controller_keywords(controller)
         assert {p.field for p in mine} == set(keywords), controller
         all_keywords = {k for k, v in inspect.signature(controller_class(controller).__init__).parameters.items()
                         if v.kind is inspect.Parameter.KEYWORD_ONLY}
-        assert all_keywords - set(keywords) == set(params_module.EXCLUDED_KEYWORDS.get(controller, ()))
+        assert all_keywords - set(keywords) == set(table_module.EXCLUDED_KEYWORDS.get(controller, ()))
         for keyword, default in keywords.items():
             elements = [p for p in mine if p.field == keyword]
             if elements[0].index is None:
@@ -150,7 +148,7 @@ def test_names_types_and_flags(table):
 
 @pytest.mark.timeout(60)
 def test_the_docstring_lists_the_table(table):
-    assert parameter_markdown(table) in params_module.__doc__
+    assert parameter_markdown(table) in table_module.__doc__
 
 
 @pytest.mark.timeout(60)

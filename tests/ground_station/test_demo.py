@@ -1,0 +1,63 @@
+"""``gcs demo``, the README's first command: the three programs fly the spiral and leave their files; Ctrl-C
+stops all three."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ground_station.telemetry import read_flight_log
+
+
+def children_of(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True, check=False)
+    return [int(p) for p in out.stdout.split()]
+
+
+def alive(pid: int) -> bool:
+    return subprocess.run(["kill", "-0", str(pid)], capture_output=True, check=False).returncode == 0
+
+
+def wait_for(path, text: str, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.2)
+    return False
+
+
+@pytest.mark.timeout(300)
+def test_the_demo_flies_the_spiral_and_leaves_the_log_and_the_figures(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(out)],
+                          capture_output=True, text=True, timeout=280, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    names = {p.name for p in out.iterdir()}
+    assert {"demo.waypoints", "flight.tlog", "flight_path_3d.png", "flight_position_error.png",
+            "flight_rotor_speeds.png", "sitl.log", "vehicle.log"} <= names
+    log = read_flight_log(out / "flight.tlog")
+    assert log.pos_enu_m[:, 2].max() == pytest.approx(9.0, abs=0.2)  # the spiral's top
+    assert "touchdown" in " ".join(s.text for s in log.status)
+    assert str(out.resolve()) in proc.stdout
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_stops_all_three_cleanly(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(tmp_path / "d")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)  # in flight
+        kids = children_of(proc.pid)
+        assert len(kids) == 2  # sitl and flightstack
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130 and "stopped" in err and "Traceback" not in err
+    time.sleep(0.5)
+    assert not any(alive(k) for k in kids)
