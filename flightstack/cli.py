@@ -146,7 +146,7 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.shutdown import stop_on_signals
+    from flightstack.process import pin_to_cpu, stop_on_signals
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from flightstack.vehicle import Vehicle
 
@@ -159,6 +159,8 @@ def _run(args: argparse.Namespace) -> int:
               "(gcs mission upload FILE) instead", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
+        if args.cpu is not None:
+            pin_to_cpu(args.cpu)
         config = load_config(args.config) if args.config else Config()
         params, settings = config.vehicle, config.loop
         # a flag given on the command line wins over the file
@@ -289,6 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=float, metavar="S", help="hover at the end this long (default 3 s)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="end the run after this much flight time (a timing test), wherever the flight is")
+    p.add_argument("--cpu", type=int, metavar="N",
+                   help="run on CPU N only (lockstep: give the sitl the same one; see docs/results.md)")
     p.add_argument("--airborne", action="store_true",
                    help="the vehicle starts hovering at the first waypoint (sitl serve --airborne): no takeoff, "
                         "no landing, the flight the in-process loop flies")

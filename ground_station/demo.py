@@ -52,7 +52,7 @@ def demo_mission() -> list[MissionItem]:
 
 
 def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
-    from sitl.processes import free_port, stop_processes
+    from sitl.processes import free_port, lockstep_cpu, stop_processes
 
     out = out if out is not None else Path(f"demo-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
@@ -60,6 +60,7 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
     items = demo_mission()
     write_mission_file(mission, items)
     sitl_port, gcs_port = free_port(), link_port or free_port()
+    cpu = str(lockstep_cpu())  # lockstep: the two take turns, one CPU hands over fastest
     start = items[2]
     print(f"gcs demo: the thesis's spiral from the ground, through sitl, flightstack and gcs on loopback; "
           f"everything goes to {out}/", file=sys.stderr, flush=True)
@@ -67,11 +68,11 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
     with open(out / "sitl.log", "w") as sitl_log, open(out / "vehicle.log", "w") as vehicle_log:
         try:
             procs.append(subprocess.Popen(
-                [sys.executable, "-m", "sitl.cli", "serve", "--port", str(sitl_port), "--timeout", "60",
+                [sys.executable, "-m", "sitl.cli", "serve", "--port", str(sitl_port), "--timeout", "60", "--cpu", cpu,
                  "--start", f"{start.x / 1e4},{start.y / 1e4},0", "--log", str(out / "truth.csv")],
                 stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True))
             procs.append(subprocess.Popen(
-                [sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{sitl_port}", "--gcs",
+                [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}", "--gcs",
                  f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
                 stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True))
             from ground_station.cli import main as gcs

@@ -141,13 +141,15 @@ def _serve(args: argparse.Namespace) -> int:
     from flightstack.estimation.noise import SensorNoise
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.shutdown import stop_on_signals
+    from flightstack.process import pin_to_cpu, stop_on_signals
     from flightstack.trajectory.yaw import initial_yaw
     from sitl.impairment import LinkImpairment
     from sitl.server import SitlServer
     from sitl.world import World
 
     try:
+        if args.cpu is not None:
+            pin_to_cpu(args.cpu)
         params = vehicle_params(args.config)
         yaw = 0.0
         if args.start:
@@ -204,11 +206,13 @@ def lockstep_flight(scenario: str, controller: str, extra: list[str] | None = No
     with ``sitl serve`` and ``flightstack run`` in lockstep.
 
     Returns (the vehicle's JSON summary, the sitl's last line)."""
-    from sitl.processes import fly_both
+    from sitl.processes import fly_both, lockstep_cpu
 
     start = ["--airborne"] if airborne else []
-    done = fly_both(["--scenario", scenario, *start], ["--scenario", scenario, "--controller", controller,
-                                                       "--autostart", "--json", *start, *(extra or [])], timeout_s)
+    cpu = ["--cpu", str(lockstep_cpu())]  # the two take turns: one CPU hands over fastest
+    done = fly_both(["--scenario", scenario, *start, *cpu], ["--scenario", scenario, "--controller", controller,
+                                                             "--autostart", "--json", *start, *cpu, *(extra or [])],
+                    timeout_s)
     if done.vehicle_code not in (0, 3) or not done.vehicle_out.strip():
         raise RuntimeError(f"the vehicle failed: {done.vehicle_err.strip()}")
     lines = [ln for ln in done.sitl_err.strip().splitlines() if ln]
@@ -343,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="tick on the wall clock instead of in lockstep")
     p.add_argument("--log", metavar="FILE.csv", help="truth log (see sitl/server.py for the columns)")
     _link_arguments(p)
+    p.add_argument("--cpu", type=int, metavar="N",
+                   help="run on CPU N only (lockstep: give the vehicle the same one; see docs/results.md)")
     p.add_argument("--timing-log", metavar="FILE.csv",
                    help="real time: per tick the period error, compute time and answer latency [us]")
     p.add_argument("--json", action="store_true", help="print the statistics as one JSON object on stdout")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -39,6 +40,11 @@ def _wait(proc: subprocess.Popen, timeout_s: float, progress) -> tuple[str, str]
             if time.monotonic() - start >= timeout_s:
                 raise
             progress(time.monotonic() - start)
+
+
+def lockstep_cpu() -> int:
+    """The CPU to put both processes of a lockstep flight on: the first this process may use."""
+    return min(os.sched_getaffinity(0))
 
 
 def stop_processes(procs: list[subprocess.Popen], grace_s: float = 10.0) -> None:

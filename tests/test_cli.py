@@ -137,3 +137,9 @@ def test_sitl_demo_flies_through_both_processes():
     out = json.loads(proc.stdout)
     assert out["reason"] == "landed and disarmed" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
     assert [e["event"].split(":")[0] for e in out["events"]][-1] == "touchdown"
+
+
+@pytest.mark.parametrize("program", [("sitl.cli", "serve"), ("flightstack.cli", "run")])
+def test_a_cpu_the_process_may_not_use_is_refused_by_name(program):
+    proc = run(*program, "--cpu", "4096")
+    assert proc.returncode == 2 and "--cpu 4096" in proc.stderr and "Traceback" not in proc.stderr
