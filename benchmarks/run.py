@@ -232,9 +232,11 @@ def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
     """The rigid-body derivative in numpy 3-vector style, measured as the alternative only."""
     f = k * omega**2
     F = f.sum()
-    tau = np.cross(positions, np.outer(f, [0.0, 0.0, 1.0])).sum(axis=0) + np.array([0.0, 0.0, yaw_sign @ (b * omega**2)])
+    tau = (np.cross(positions, np.outer(f, [0.0, 0.0, 1.0])).sum(axis=0)
+           + np.array([0.0, 0.0, yaw_sign @ (b * omega**2)]))
     q, w = x[6:10], x[10:13]
-    z_body = np.array([2 * (q[1] * q[3] + q[0] * q[2]), 2 * (q[2] * q[3] - q[0] * q[1]), 1 - 2 * (q[1] ** 2 + q[2] ** 2)])
+    z_body = np.array([2 * (q[1] * q[3] + q[0] * q[2]), 2 * (q[2] * q[3] - q[0] * q[1]),
+                       1 - 2 * (q[1] ** 2 + q[2] ** 2)])
     acc = F * z_body / m - np.array([0.0, 0.0, g])
     qdot = 0.5 * np.array([-q[1:] @ w, *(q[0] * w + np.cross(q[1:], w))])
     wdot = (tau - np.cross(w, J * w)) / J
@@ -271,7 +273,9 @@ def body_derivative_rows() -> dict[str, float]:
     args = (x, omega, J, p.mass_kg, p.gravity_m_s2, p.thrust_coeff_n_s2, positions, yaw_sign, p.drag_coeff_nm_s2)
     return {
         "body_derivative_compiled_us": compiled,
-        "body_derivative_interpreted_us": _median_us(lambda: body_derivative.py_func(x, omega, consts, f_ext, out), 2000),
+        "body_derivative_interpreted_us": _median_us(
+            lambda: body_derivative.py_func(x, omega, consts, f_ext, out), 2000
+        ),
         "body_derivative_numpy_us": _median_us(lambda: _numpy_body_derivative(*args), 2000),
     }
 

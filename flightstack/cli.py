@@ -214,8 +214,8 @@ def _run(args: argparse.Namespace) -> int:
         if ground is not None:
             ground.endpoint.close()
     out = {"status": summary.status, "reason": summary.reason, "controller": controller_name, "rate_hz": rate_hz,
-           "planner": planner_name, "delay_compensation": delay_comp, "ticks": summary.ticks, "flown_s": summary.flown_s,
-           "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
+           "planner": planner_name, "delay_compensation": delay_comp, "ticks": summary.ticks,
+           "flown_s": summary.flown_s, "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,
            "compute_us_p99": summary.compute_us_p99, "wall_s": summary.wall_s, "timing": summary.timing,
            "dropped_samples": summary.dropped,
            "events": [{"time_s": t * 1e-6, "event": what} for t, what in summary.events],

@@ -72,7 +72,8 @@ class LoopSettings:
             if not (math.isfinite(value) and value > 0):
                 raise ParamError(f"must be positive, got {value!r}", field_name=name)
         if self.gcs_action not in GCS_ACTIONS:
-            raise ParamError(f"must be one of {', '.join(GCS_ACTIONS)}, got {self.gcs_action!r}", field_name="gcs_action")
+            raise ParamError(f"must be one of {', '.join(GCS_ACTIONS)}, got {self.gcs_action!r}",
+                             field_name="gcs_action")
         for name, bound in (("origin_lat_deg", 90.0), ("origin_lon_deg", 180.0), ("origin_alt_m", 1e4)):
             value = getattr(self, name)
             if not (math.isfinite(value) and abs(value) <= bound):

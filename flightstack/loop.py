@@ -89,7 +89,8 @@ class VehicleLoop:
         rate = vehicle.pipeline.controller.rate_hz
         self.rates = rates if rates is not None else RateTable(rate, {"control": rate, "log": rate, "progress": 1.0})
         if self.rates.base_rate_hz != rate:
-            raise ValueError(f"the rates table's base {self.rates.base_rate_hz:g} Hz is not the control rate {rate:g} Hz")
+            raise ValueError(
+                f"the rates table's base {self.rates.base_rate_hz:g} Hz is not the control rate {rate:g} Hz")
         """what the summary says when the run ends at ``end_s``"""
         self.mav = new_link(1, 1)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
@@ -108,7 +109,8 @@ class VehicleLoop:
         self.endpoint.close()
 
     def _heartbeat(self, state: int) -> None:
-        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
+        hb = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
         self.sock.sendto(hb.pack(self.mav), self.sitl)
 
     def _next_sample(self, deadline: float, pending: dict):
@@ -197,7 +199,8 @@ class VehicleLoop:
             if m is None:
                 self.sock.sendto(actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
                                                   lockstep=True).pack(self.mav), self.sitl)
-                status, reason = EXIT_SENSOR_LOSS, f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped"
+                status, reason = EXIT_SENSOR_LOSS, (
+                    f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped")
                 self.events.append((t_usec, reason))
                 print(f"flightstack run: {reason}", file=sys.stderr, flush=True)
                 break

@@ -238,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"param {args.action} needs a NAME" + (" and a VALUE" if args.action == "set" else ""))
     try:
         return args.func(args)
-    except (MissionError, CommandError, ParamError, NoVehicle, TimeoutError) as exc:  # first: TimeoutError is an OSError
+    except (MissionError, CommandError, ParamError, NoVehicle,
+            TimeoutError) as exc:  # first: TimeoutError is an OSError
         print(f"\ngcs: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     except (MissionFileError, TelemetryLogError, PlotOutputError, ValueError, OSError) as exc:

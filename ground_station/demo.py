@@ -72,8 +72,8 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
                  "--start", f"{start.x / 1e4},{start.y / 1e4},0", "--log", str(out / "truth.csv")],
                 stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True))
             procs.append(subprocess.Popen(
-                [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}", "--gcs",
-                 f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
+                [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}",
+                 "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
                 stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True))
             from ground_station.cli import main as gcs
 

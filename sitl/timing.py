@@ -123,7 +123,8 @@ def measure(source: str, controller: str = "successive", rate_hz: float = 250.0,
 def print_report(report: TimingReport) -> None:
     s = report.summary()
     print(f"SITL timing: {s['source']} with {s['controller']} at {s['rate_hz']:g} Hz for {s['duration_s']:g} s in "
-          f"real time, vehicle on the {s['vehicle_clock']} clock; link: latency {s['link_latency_ms']:g} ms, jitter {s['link_jitter_ms']:g} ms, drop "
+          f"real time, vehicle on the {s['vehicle_clock']} clock; link: latency {s['link_latency_ms']:g} ms, "
+          f"jitter {s['link_jitter_ms']:g} ms, drop "
           f"{s['link_drop']:g} (each way)")
     print(f"  {'[us]':<34}{'p50':>9}{'p99':>9}{'max':>9}")
 

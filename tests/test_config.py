@@ -24,8 +24,8 @@ def test_the_template_is_complete_and_loads_back_to_the_defaults(tmp_path):
     path = tmp_path / "all.toml"
     path.write_text(config_toml(Config()))
     assert load_config(path) == Config()
-    out = subprocess.run([sys.executable, "-m", "flightstack.cli", "params", "--toml"], capture_output=True, text=True, check=False,
-                         timeout=60)
+    out = subprocess.run([sys.executable, "-m", "flightstack.cli", "params", "--toml"], capture_output=True, text=True,
+                         check=False, timeout=60)
     assert out.returncode == 0 and out.stdout == config_toml(Config())
 
 

@@ -79,7 +79,8 @@ def test_unknown_field_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "text, fragment", [("[vehicle\nmass_kg = 1", "not valid TOML"), ("[other]\nx = 1\n", "unknown table"), ("", "no [vehicle]")]
+    "text, fragment",
+    [("[vehicle\nmass_kg = 1", "not valid TOML"), ("[other]\nx = 1\n", "unknown table"), ("", "no [vehicle]")]
 )
 def test_malformed_files_are_refused(tmp_path, text, fragment):
     f = tmp_path / "v.toml"

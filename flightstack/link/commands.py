@@ -5,12 +5,12 @@ What the vehicle accepts:
 
 | command | params | does |
 | --- | --- | --- |
-| COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks) or DISARM (on the ground only; p2 21196, the force code, is refused in flight too) |
+| COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks), DISARM (not airborne, even forced: p2 21196) |
 | NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
 | MISSION_START (300) | p1 first item: 0 only | START (on the ground it takes off first) |
 | NAV_LAND (21) | | LAND where it is |
 | NAV_RETURN_TO_LAUNCH (20) | | RTL |
-| DO_SET_MODE (176) | p1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 a custom mode (``CUSTOM_MODES``) | HOLD, START, LAND or RTL |
+| DO_SET_MODE (176) | p1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 in ``CUSTOM_MODES`` | HOLD, START, LAND or RTL |
 | REQUEST_MESSAGE (512) | p1 message id: AUTOPILOT_VERSION or HOME_POSITION | sends it |
 | REQUEST_AUTOPILOT_CAPABILITIES (520) | | sends AUTOPILOT_VERSION |
 

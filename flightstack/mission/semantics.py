@@ -98,7 +98,8 @@ class PlannedMission:
         return self.start_hold_s + sum(s.trajectory.duration + s.hold_s for s in self.segments)
 
 
-def _legs(items: Sequence[MissionItem], home) -> tuple[list[list[Waypoint]], list[float | None], float | None, str, int]:
+def _legs(items: Sequence[MissionItem],
+          home) -> tuple[list[list[Waypoint]], list[float | None], float | None, str, int]:
     ordered = sorted(items, key=lambda i: i.seq)
     positions = items_to_enu([it for it in ordered if it.command in POSITION_COMMANDS], home)
     legs: list[list[Waypoint]] = [[]]

@@ -30,7 +30,8 @@ times the n-th u-derivative::
 R_PP is symmetric positive definite: with d_F = 0, J = 0 forces every segment to be a
 cubic that starts at rest at 0, hence zero. It is banded (each segment couples only its
 two knots), so one banded Cholesky solve with a 3-column right-hand side serves all three
-axes, after a symmetric Jacobi scaling (the diagonal of R spans T_i^-5 .. T_i). The coefficients then follow as c_i = A_0^-1 S_i^-1 d_i.
+axes, after a symmetric Jacobi scaling (the diagonal of R spans T_i^-5 .. T_i). The
+coefficients then follow as c_i = A_0^-1 S_i^-1 d_i.
 """
 
 from __future__ import annotations

@@ -68,7 +68,8 @@ class SplinePath:
         self._derivs = [self._spline.derivative(n) for n in range(1, min(self._spline.k, 4) + 1)]
         # arc length at breakpoints: every knot interval cut in equal pieces
         self._breaks = np.unique(
-            np.concatenate([np.linspace(a, b, _PIECES_PER_INTERVAL + 1) for a, b in zip(self.knots[:-1], self.knots[1:])])
+            np.concatenate([np.linspace(a, b, _PIECES_PER_INTERVAL + 1)
+                            for a, b in zip(self.knots[:-1], self.knots[1:])])
         )
         pieces = [self._quad(a, b) for a, b in zip(self._breaks[:-1], self._breaks[1:])]
         self._break_lengths = np.concatenate([[0.0], np.cumsum(np.concatenate(pieces))])

@@ -266,7 +266,8 @@ def test_closed_loop_tracks_within_five_centimetres_with_default_noise(flights, 
 def test_heavier_vehicle_settles_at_the_predicted_offset_with_the_model_mass(flights):
     # ERRATA 10's model-based xi'' cannot see a mass error: the vehicle does NOT hold the end
     # point; it settles where K's position and acceleration terms cancel (steady_offset)
-    r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5, noise=SensorNoise.off())
+    r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
+                        noise=SensorNoise.off())
     s = r.summary()
     assert s["completed"], s["reason"]
     predicted = FeedbackLinearization(P, RATE_HZ).steady_offset(1.5 * P.weight_n)

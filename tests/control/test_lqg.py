@@ -27,7 +27,8 @@ CTRL = LQG(P, RATE_HZ)
 # --- linearization (2.24-2.28) -----------------------------------------------------------
 
 def analytic_jacobians(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    """(2.28) by hand for x = (xi, xi_dot, eta, eta_dot): x_dd = g theta, y_dd = -g phi, z_dd = dF/m, eta_dd = J^-1 tau."""
+    """(2.28) by hand for x = (xi, xi_dot, eta, eta_dot): x_dd = g theta, y_dd = -g phi, z_dd = dF/m,
+    eta_dd = J^-1 tau."""
     g, m = p.gravity_m_s2, p.mass_kg
     A = np.zeros((12, 12))
     A[0:3, 3:6] = np.eye(3)

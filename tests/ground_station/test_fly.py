@@ -56,19 +56,20 @@ def as_wire(items):
     return [tuple(str(np.float32(v)) if isinstance(v, float) else v for v in dataclasses.astuple(it)) for it in items]
 
 
-def gcs(link, *args, timeout=TIMEOUT_S):
+def gcs(link, *args, timeout=TIMEOUT_S, cwd=None):
     return subprocess.run([sys.executable, "-m", "ground_station.cli", "--link", link, "--connect-timeout", "20",
-                           *args], capture_output=True, text=True, timeout=timeout, check=False)
+                           *args], capture_output=True, text=True, timeout=timeout, check=False, cwd=cwd)
 
 
 @pytest.mark.timeout(180)
 def test_gcs_flies_a_mission_and_records_a_tlog_that_plots_and_mavlogdump_read(stack, tmp_path):
-    mission, tlog = tmp_path / "square.waypoints", tmp_path / "flight.tlog"
+    mission = tmp_path / "square.waypoints"
     mission.write_text(SQUARE)
     link = stack()
-    proc = gcs(link, "fly", str(mission), "--log", str(tlog))
+    proc = gcs(link, "fly", str(mission), cwd=tmp_path)  # no --log: a default name, here, said where
     assert proc.returncode == 0, proc.stderr
-    assert "landed and disarmed" in proc.stdout and str(tlog) in proc.stdout
+    (tlog,) = tmp_path.glob("flight-*.tlog")
+    assert "landed and disarmed" in proc.stdout and str(tlog.resolve()) in proc.stdout
     log = read_flight_log(tlog)
     err = np.linalg.norm(log.position_error_m, axis=1)
     flying = np.isfinite(err) & (log.pos_enu_m[:, 2] > 0.3)

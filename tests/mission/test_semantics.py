@@ -32,7 +32,8 @@ def test_a_plain_mission_is_one_leg_at_the_default_speed_ending_in_a_hover():
 
 
 def test_holds_and_speed_changes_split_the_legs_and_land_ends_it():
-    items = [MissionItem(0, ENU, mavlink.MAV_CMD_NAV_TAKEOFF, z=3.0), wp(1, 0, 0, 3), wp(2, 4, 0, 3, hold=2.0, radius=0.5),
+    items = [MissionItem(0, ENU, mavlink.MAV_CMD_NAV_TAKEOFF, z=3.0), wp(1, 0, 0, 3),
+             wp(2, 4, 0, 3, hold=2.0, radius=0.5),
              wp(3, 4, 4, 3), item(4, mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1, param2=1.0), wp(5, 0, 4, 3),
              MissionItem(6, ENU, mavlink.MAV_CMD_NAV_LAND, x=0, y=0, z=0.0)]
     m = plan_mission(items, P, "linear", 1.5)

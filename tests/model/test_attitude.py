@@ -55,7 +55,8 @@ def test_thesis_rate_map_is_wrong_for_this_rotation_order():
 @given(pitch, angle, rate, rate)
 def test_rate_map_derivative_matches_finite_differences(theta, psi, dtheta, dpsi):
     h = 1e-6
-    fd = (euler_rate_matrix(theta + h * dtheta, psi + h * dpsi) - euler_rate_matrix(theta - h * dtheta, psi - h * dpsi)) / (2 * h)
+    fd = (euler_rate_matrix(theta + h * dtheta, psi + h * dpsi)
+          - euler_rate_matrix(theta - h * dtheta, psi - h * dpsi)) / (2 * h)
     assert np.allclose(euler_rate_matrix_dot(theta, psi, dtheta, dpsi), fd, atol=1e-7)
 
 
@@ -140,7 +141,8 @@ def test_thesis_rate_map_is_the_z_y_x_map():
 @given(angle, pitch, rate, rate)
 def test_thesis_rate_map_derivative_matches_finite_differences(phi, theta, dphi, dtheta):
     h = 1e-6
-    fd = (thesis_rate_matrix(phi + h * dphi, theta + h * dtheta) - thesis_rate_matrix(phi - h * dphi, theta - h * dtheta)) / (2 * h)
+    fd = (thesis_rate_matrix(phi + h * dphi, theta + h * dtheta)
+          - thesis_rate_matrix(phi - h * dphi, theta - h * dtheta)) / (2 * h)
     assert np.allclose(thesis_rate_matrix_dot(phi, theta, dphi, dtheta), fd, atol=1e-7)
 
 

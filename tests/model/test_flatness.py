@@ -25,7 +25,8 @@ def vee(S):
 
 
 def test_trajectory_tilts_past_30_degrees():
-    tilt = [math.degrees(math.acos(math.cos(ref(t).euler[0]) * math.cos(ref(t).euler[1]))) for t in np.linspace(0, 3, 301)]
+    tilt = [math.degrees(math.acos(math.cos(ref(t).euler[0]) * math.cos(ref(t).euler[1])))
+            for t in np.linspace(0, 3, 301)]
     assert max(tilt) > 30.0
 
 

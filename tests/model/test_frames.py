@@ -88,7 +88,8 @@ def test_rolled_right_and_pitched_up():
     R = R_north @ about_nose
     assert (R @ [0, -1, 0])[2] < 0
     roll, pitch_, yaw = mavlink_rpy_from_rotation(R)
-    assert roll == pytest.approx(0.2) and pitch_ == pytest.approx(0.0, abs=1e-12) and yaw == pytest.approx(0.0, abs=1e-12)
+    assert (roll == pytest.approx(0.2) and pitch_ == pytest.approx(0.0, abs=1e-12)
+            and yaw == pytest.approx(0.0, abs=1e-12))
     # nose east and raised: positive MAVLink pitch
     about_right_wing = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]])  # rotation about body +y by -0.2 lifts the nose
     R = about_right_wing

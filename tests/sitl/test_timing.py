@@ -10,7 +10,8 @@ HOP = "QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t2\t1\n1\t0\t4\t16\t0\t0\t0\
 
 
 def sitl(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "sitl.cli", *args], capture_output=True, text=True, timeout=timeout, check=False)
+    return subprocess.run([sys.executable, "-m", "sitl.cli", *args], capture_output=True, text=True, timeout=timeout,
+                          check=False)
 
 
 @pytest.mark.timeout(150)

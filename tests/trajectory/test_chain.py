@@ -28,7 +28,8 @@ def test_compose_broadcasts_vector_outer_functions():
     h = [T**2, 2 * T, 2 + 0 * T, 0 * T, 0 * T]  # t^2
     f = [np.stack([np.sin(T**2), T**4], 1)]  # (N, 2): sin(u), u^2 at u = t^2
     u = T**2
-    f += [np.stack(c, 1) for c in ((np.cos(u), 2 * u), (-np.sin(u), 2 + 0 * u), (-np.cos(u), 0 * u), (np.sin(u), 0 * u))]
+    f += [np.stack(c, 1)
+          for c in ((np.cos(u), 2 * u), (-np.sin(u), 2 + 0 * u), (-np.cos(u), 0 * u), (np.sin(u), 0 * u))]
     y = compose(f, h)
     assert y[4].shape == (len(T), 2)
     assert np.allclose(y[4][:, 1], 24.0)  # (t^4)'''' = 24

@@ -76,7 +76,8 @@ def test_spline_at_a_fixed_speed_flies_it_and_gives_a_verdict():
     assert slow.report.feasible and slow.report.peak_speed_m_s == pytest.approx(1.0, rel=1e-9)
     reckless = plan("spline", SHORT, P, speed_m_s=15.0)
     assert not reckless.report.feasible and reckless.report.peak_speed_m_s == pytest.approx(15.0, rel=1e-9)
-    assert "above the limit" in reckless.report.worst.describe() or "below the limit" in reckless.report.worst.describe()
+    assert ("above the limit" in reckless.report.worst.describe()
+            or "below the limit" in reckless.report.worst.describe())
 
 
 def test_spline_at_a_fixed_time():

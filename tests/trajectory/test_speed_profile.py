@@ -24,7 +24,8 @@ def test_coefficients_are_those_of_eq_3_12():
 def test_boundary_conditions_duration_and_distance():
     assert PROFILE.duration == pytest.approx(30.0 / 4.0 + 2.5)
     ts, T = PROFILE.ramp_time, PROFILE.duration
-    for t, dist, speed in ((0.0, 0.0, 0.0), (ts, 4.0 * ts / 2, 4.0), (T - ts, 30.0 - 4.0 * ts / 2, 4.0), (T, 30.0, 0.0)):
+    for t, dist, speed in ((0.0, 0.0, 0.0), (ts, 4.0 * ts / 2, 4.0), (T - ts, 30.0 - 4.0 * ts / 2, 4.0),
+                           (T, 30.0, 0.0)):
         s, v, a, j, snap = PROFILE.evaluate(np.array([t]))[:, 0]
         assert (s, v) == pytest.approx((dist, speed), abs=1e-12)
         assert (a, j, snap) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
