@@ -176,6 +176,7 @@ class FlightExecutive:
         self._pieces: list[Piece] = []
         self._targets: list[Waypoint] = []
         self._start_after_takeoff = False
+        self._flying_end = "hold"
         self._home_yaw = 0.0
         self._hold_until: int | None = None
         self._touchdown_since: tuple[int, float] | None = None
@@ -250,6 +251,7 @@ class FlightExecutive:
 
     def _fly_mission(self, apply_usec: int, transit: bool = True) -> None:
         m, s = self.mission, self.settings
+        self._flying_end = m.end  # a mission uploaded meanwhile is the next START's, not this flight's end
         pieces: list[Piece] = []
         start_yaw = m.start.yaw_rad
         if transit:
@@ -371,7 +373,7 @@ class FlightExecutive:
         elif self.mode is Mode.MISSION:
             self._targets = []
             done.append(self._apply(Event.MISSION_DONE))
-            end = self.mission.end
+            end = self._flying_end
             if end in ("land", "rtl"):
                 done.append(self.command(Event.LAND if end == "land" else Event.RTL, state, time_usec))
             elif self.autostart:

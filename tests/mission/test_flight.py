@@ -215,3 +215,34 @@ def test_start_without_a_mission_is_refused():
     assert executive.command(Event.ARM, s, 0).accepted
     t = executive.command(Event.START, s, 4000)
     assert not t.accepted and "no mission" in t.reason and executive.mode is Mode.ARMED
+
+
+@pytest.mark.timeout(120)
+def test_a_mission_uploaded_in_flight_does_not_change_the_end_of_the_one_being_flown():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flightstack.mission.commander import Event
+    from flightstack.mission.items import MissionItem
+    from flightstack.mission.semantics import plan_mission
+
+    landing = [*mission_items(), MissionItem(4, mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_CMD_NAV_LAND)]
+    hovering = mission_items()
+    pipeline = ControlPipeline(make_controller("successive", P, 250.0))
+    executive = FlightExecutive(pipeline.table, pipeline.period_usec, mission=plan_mission(landing, P, "spline", 2.0))
+    vehicle = Vehicle(pipeline, executive)
+    world = World(P, (0.0, 0.0, 0.0), 0.0, noise=SensorNoise(), seed=4, airborne=False)
+    swapped = False
+    for _ in range(250 * 80):
+        m = world.sample()
+        if executive.mode is Mode.DISARMED and not swapped:
+            executive.command(Event.ARM, state_from_measurement(m), m.time_usec)
+            executive.command(Event.START, state_from_measurement(m), m.time_usec)
+        if executive.mode is Mode.MISSION and not swapped:  # a new mission arrives while this one is flown
+            executive.set_mission(plan_mission(hovering, P, "spline", 2.0))
+            swapped = True
+        out = vehicle.tick(m)
+        world.advance(pipeline.period_usec, out.rotor_speed)
+        if swapped and out.mode is Mode.DISARMED:
+            break
+    assert swapped and executive.mode is Mode.DISARMED and world.plant.on_ground  # it landed, as its mission said
+    assert executive.mission.end == "hold"  # and the next START flies the new one
