@@ -7,7 +7,8 @@ hands each message to its service, and sends what they answer:
   structurally valid mission is planned (``mission/semantics.py``) before it is accepted, and
   refused with MAV_MISSION_INVALID and the planner's reason when it cannot be flown; an
   accepted mission becomes the one START flies. MISSION_ITEM_REACHED and MISSION_CURRENT
-  follow the waypoints the executive reports reached.
+  follow the waypoints the executive reports reached. MISSION_SET_CURRENT makes START fly
+  on from that item; in flight the vehicle goes there at once, skipping the items between.
 * commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
   COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
 * parameters: ``link/parameters.py``; a change takes effect at once (flight settings,
@@ -40,7 +41,7 @@ from flightstack.mission.flight import Reached
 from flightstack.mission.geodesy import enu_to_geodetic
 from flightstack.mission.items import MissionItem, MissionRejection
 from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer
-from flightstack.mission.semantics import MissionRefused, PlannedMission, plan_mission
+from flightstack.mission.semantics import MissionRefused, PlannedMission, items_from, plan_mission
 from flightstack.vehicle import TickOutput, Vehicle
 
 LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
@@ -109,6 +110,20 @@ class GroundLink:
             return MissionRejection(mavlink.MAV_MISSION_INVALID, exc.seq, f"mission refused: {exc}")
         return None
 
+    def _continue_from(self, seq: int, state: State, time_usec: int) -> None:
+        """MISSION_SET_CURRENT: what START flies is the mission from item ``seq`` on; in flight, it goes there now
+        on the shortest path, skipping the items between (the spec's wording)."""
+        try:
+            planned = self._plan(tuple(items_from(self.missions.mission, seq)))
+        except MissionRefused as exc:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"cannot continue from item {seq}: {exc}")
+            return
+        self.executive.set_mission(planned)
+        if self.executive.mode is Mode.MISSION:
+            t = self.executive.command(Event.START, state, time_usec)
+            self._report(t)
+            self._made.append(t)
+
     def _mission_changed(self) -> None:
         items = self.missions.mission
         planned = self._planned.get(items) if items else None
@@ -139,6 +154,8 @@ class GroundLink:
             kind = msg.get_type()
             if kind in MISSION_MESSAGES:
                 self._send(self.missions.handle(msg, now_s), link)
+                if kind == "MISSION_SET_CURRENT" and self.missions.current_seq == msg.seq:
+                    self._continue_from(msg.seq, state, m.time_usec)
             elif kind.startswith("PARAM_"):
                 self._send(self.parameters.handle(msg), link)
             elif kind in ("COMMAND_LONG", "COMMAND_INT") and msg.target_system in (0, 1):

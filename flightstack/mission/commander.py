@@ -70,6 +70,7 @@ TRANSITIONS = MappingProxyType({
     (M.HOLD, E.START): M.MISSION,
     (M.HOLD, E.LAND): M.LAND,
     (M.HOLD, E.RTL): M.RTL,
+    (M.MISSION, E.START): M.MISSION,  # again, from the (new) current item: MISSION_SET_CURRENT in flight
     (M.MISSION, E.MISSION_DONE): M.HOLD,
     (M.MISSION, E.HOLD): M.HOLD,
     (M.MISSION, E.LAND): M.LAND,

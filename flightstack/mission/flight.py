@@ -12,7 +12,8 @@ What each mode flies (a phase is a piece of trajectory, or a hold at the last po
 * TAKEOFF: climb straight up from home to the takeoff altitude (the command's, else the
   mission's NAV_TAKEOFF, else its first waypoint's; at least ``takeoff_alt_min_m``), then
   HOLD there; a START given on the ground takes off first and then starts the mission.
-* START (MISSION): straight to the mission's first waypoint, then each leg of the planned
+* START (MISSION): straight to the mission's first waypoint (after a brake if the reference
+  moves: a START in MISSION flies on from a new current item), then each leg of the planned
   mission (``semantics.py``: legs, holds, speeds), reporting each waypoint reached within
   its acceptance radius; at the end HOLD, LAND or RTL as the mission says.
 * HOLD: stop (a smooth brake if the reference is moving, ``trajectory/moves.Stop``), hover.
@@ -254,13 +255,12 @@ class FlightExecutive:
         self._flying_end = m.end  # a mission uploaded meanwhile is the next START's, not this flight's end
         pieces: list[Piece] = []
         start_yaw = m.start.yaw_rad
-        if transit:
-            ref = self._here(apply_usec).sample
-            yaw = float(ref.yaw)
+        if transit:  # from where the reference stops (it moves when the mission restarts mid-flight)
+            pieces, here, yaw = self._stop(apply_usec)
             start_yaw = start_yaw if math.isfinite(start_yaw) else yaw
             pieces += [Piece(p.trajectory, reached=(m.start,))
-                       for p in self._move(ref.pos, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
-        self._targets = [] if pieces else [m.start]
+                       for p in self._move(here, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
+        self._targets = [] if any(p.reached for p in pieces) else [m.start]
         if m.start_hold_s > 0:
             if not pieces:  # something to hold after: a standstill at the start
                 pieces.append(Piece(StraightMove(m.start.pos, m.start.pos, 1.0, s.ramp_s,

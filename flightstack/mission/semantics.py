@@ -143,6 +143,14 @@ def _legs(items: Sequence[MissionItem],
     return legs, speeds, takeoff_alt, end, end_seq
 
 
+def items_from(items: Sequence[MissionItem], seq: int) -> list[MissionItem]:
+    """The items a mission continues with from item ``seq`` (MISSION_SET_CURRENT): those from ``seq`` on,
+    after the last DO_CHANGE_SPEED before it (its speed still holds); a NAV_TAKEOFF before it is done."""
+    ordered = sorted(items, key=lambda i: i.seq)
+    speeds = [it for it in ordered if it.seq < seq and it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED]
+    return speeds[-1:] + [it for it in ordered if it.seq >= seq]
+
+
 def plan_mission(items: Sequence[MissionItem], params: VehicleParams, planner: str, default_speed_m_s: float,
                  limits: Limits | None = None, home=None) -> PlannedMission:
     """Plan ``items`` (a validated mission) with ``planner``; MissionRefused says why it cannot be flown."""

@@ -173,3 +173,28 @@ def test_losing_the_ground_station_in_flight_holds_and_a_parameter_takes_effect_
     rig.endpoint.lost = True
     rig.tick()
     assert rig.executive.mode is Mode.HOLD and "ground station lost" in texts(rig.endpoint)
+
+
+@pytest.mark.timeout(120)
+def test_set_current_in_flight_goes_on_to_that_item_skipping_the_ones_between():
+    rig = Rig()
+    mission = [wp(0, 0, 0, 2), wp(1, 3, 0, 2), wp(2, 3, 3, 2), wp(3, 0, 3, 2.5)]
+    assert rig.upload(mission) == mavlink.MAV_MISSION_ACCEPTED
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.command(mavlink.MAV_CMD_MISSION_START)  # on the ground: takes off, then flies
+    reached = []
+    for _ in range(250 * 40):
+        rig.tick()
+        reached = [m.seq for m in rig.endpoint.of("MISSION_ITEM_REACHED")]
+        if 1 in reached:
+            break
+    assert reached == [0, 1]
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 3))
+    for _ in range(250 * 30):
+        rig.tick()
+        if rig.executive.mode is Mode.HOLD:
+            break
+    reached = [m.seq for m in rig.endpoint.of("MISSION_ITEM_REACHED")]
+    assert reached == [0, 1, 3]  # item 2 skipped
+    assert np.linalg.norm(rig.world.plant.pos - [0.0, 3.0, 2.5]) < 0.05  # hovering at item 3
+    assert rig.endpoint.of("MISSION_CURRENT")[-1].seq == 3

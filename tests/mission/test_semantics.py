@@ -83,3 +83,15 @@ def test_a_speed_beyond_the_limits_is_flown_at_the_fastest_feasible_and_said(pla
     assert m.notes and "fastest within the limits" in m.notes[0] and "not 40 m/s" in m.notes[0]
     mean = 30.0 / m.segments[0].trajectory.duration
     assert 1.0 < mean < 40.0
+
+
+def test_continuing_from_an_item_keeps_the_speed_set_before_it():
+    from flightstack.mission.semantics import items_from
+
+    speed = item(1, mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1, param2=1.0)
+    items = [MissionItem(0, ENU, mavlink.MAV_CMD_NAV_TAKEOFF, z=2.0), speed, wp(2, 0, 0, 2), wp(3, 4, 0, 2),
+             wp(4, 4, 4, 2)]
+    rest = items_from(items, 3)
+    assert [i.seq for i in rest] == [1, 3, 4]
+    m = plan_mission(rest, P, "linear", 3.0)
+    assert m.start.seq == 3 and m.segments[0].trajectory.duration == pytest.approx(4.0 / 1.0)  # still 1 m/s
