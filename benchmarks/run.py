@@ -21,8 +21,12 @@ Rows:
   sitl to vehicle HIL_SENSOR + ODOMETRY (to ``SensorData``), vehicle to sitl
   HIL_ACTUATOR_CONTROLS (to rotor commands);
 * lockstep: ``spiral`` (successive, 250 Hz) flown through ``sitl serve`` and
-  ``flightstack run`` as two processes on loopback: real-time factor, and the wall time
-  per tick above the in-process loop's (the link's overhead);
+  ``flightstack run`` as two processes on loopback, on one CPU: real-time factor, the wall
+  time per tick above the in-process loop's (the link's overhead), the vehicle's median
+  stage times in that flight, and beside them a raw blocking UDP round trip between two
+  processes;
+* the demo mission: planning ``gcs demo``'s 132 items and computing their references,
+  what the vehicle does in the tick that receives the mission's last item;
 * control step: one tick of each controller's pipeline (estimate, delay-compensation
   predictor, reference lookup, control law, mixer) inside the in-process closed loop on
   ``spiral`` at 4 m/s with sensor noise, median and 99th percentile over the run, and that
@@ -211,6 +215,68 @@ def link_rows() -> dict[str, float]:
     return {"link_down_us": _median_us(down, 2000), "link_up_us": _median_us(up, 2000)}
 
 
+def udp_round_trip_us(cpus: tuple[int, int], n: int = 5000) -> float:
+    """A blocking UDP round trip of a 200-byte datagram between two processes on loopback (the floor of a
+    lockstep hand-over pair), this process on ``cpus[0]`` and the echo on ``cpus[1]``."""
+    import socket
+
+    here, there = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    for s in (here, there):
+        s.bind(("127.0.0.1", 0))
+    mine = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpus[0]})
+    pid = os.fork()
+    if pid == 0:  # the echo
+        os.sched_setaffinity(0, {cpus[1]})
+        for _ in range(n + 100):
+            data, _ = there.recvfrom(2048)
+            there.sendto(data, here.getsockname())
+        os._exit(0)
+    try:
+        for k in range(n + 100):
+            if k == 100:  # warmed up
+                t0 = time.perf_counter()
+            here.sendto(b"x" * 200, there.getsockname())
+            here.recvfrom(2048)
+        return (time.perf_counter() - t0) / n * 1e6
+    finally:
+        os.waitpid(pid, 0)
+        os.sched_setaffinity(0, mine)
+        here.close()
+        there.close()
+
+
+def _round_trips() -> dict[str, float]:
+    cpus = sorted(os.sched_getaffinity(0))
+    rows = {"udp_round_trip_one_cpu_us": udp_round_trip_us((cpus[0], cpus[0]))}
+    rows["udp_round_trip_two_cpus_us"] = udp_round_trip_us((cpus[0], cpus[-1])) if len(cpus) > 1 else float("nan")
+    return rows
+
+
+def uploaded_mission_rows() -> dict[str, float]:
+    """What the vehicle does in the tick that receives the last item of ``gcs demo``'s mission (132 items):
+    plan it, then compute its references."""
+    from flightstack.control.pipeline import ControlPipeline
+    from flightstack.control.registry import make_controller
+    from flightstack.mission.flight import FlightExecutive
+    from flightstack.mission.semantics import plan_mission
+    from flightstack.params import VehicleParams
+    from ground_station.demo import demo_mission
+
+    p, items = VehicleParams(), demo_mission()
+    plans, tables = [], []
+    for _ in range(3):
+        pipeline = ControlPipeline(make_controller("successive", p, 250.0))
+        executive = FlightExecutive(pipeline.table, pipeline.period_usec)
+        t0 = time.perf_counter()
+        planned = plan_mission(items, p, "spline", 2.0)
+        t1 = time.perf_counter()
+        executive.set_mission(planned)
+        plans.append(t1 - t0)
+        tables.append(time.perf_counter() - t1)
+    return {"demo_mission_plan_s": min(plans), "demo_mission_references_s": min(tables)}
+
+
 def lockstep_rows() -> dict[str, float]:
     from flightstack.mission.scenarios import load_scenario
     from flightstack.params import VehicleParams
@@ -225,7 +291,8 @@ def lockstep_rows() -> dict[str, float]:
     per_tick_two = summary["wall_s"] / summary["ticks"] * 1e6
     per_tick_one = inproc.wall_s / len(inproc.time_s) * 1e6
     return {"lockstep_rtf": summary["flown_s"] / summary["wall_s"], "lockstep_tick_us": per_tick_two,
-            "link_overhead_per_tick_us": per_tick_two - per_tick_one}
+            "link_overhead_per_tick_us": per_tick_two - per_tick_one, **_round_trips(),
+            **{f"lockstep_stage_{k}_us": v["p50"] for k, v in summary["stages_us"].items()}}
 
 
 def _numpy_body_derivative(x, omega, J, m, g, k, positions, yaw_sign, b):
@@ -319,6 +386,12 @@ ROWS = [
     ("lockstep two processes, spiral 250 Hz: real-time factor", "lockstep_rtf", "x"),
     ("lockstep two processes: wall time per tick", "lockstep_tick_us", "us"),
     ("lockstep: wall time per tick above the in-process loop", "link_overhead_per_tick_us", "us"),
+    *[(f"lockstep: vehicle stage {stage}, median", f"lockstep_stage_{stage}_us", "us")
+      for stage in ("estimate", "predict", "reference", "control", "mixer", "link")],
+    ("UDP round trip between two processes, one CPU", "udp_round_trip_one_cpu_us", "us"),
+    ("UDP round trip between two processes, two CPUs", "udp_round_trip_two_cpus_us", "us"),
+    ("gcs demo mission (132 items): plan, best of three", "demo_mission_plan_s", "s"),
+    ("gcs demo mission: its references, best of three", "demo_mission_references_s", "s"),
 ]
 
 
@@ -329,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     steps = 2000 if args.quick else 20000
     results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3),
-               **control_rows(), **link_rows(), **lockstep_rows()}
+               **control_rows(), **link_rows(), **lockstep_rows(), **uploaded_mission_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     if args.json:
         print(json.dumps(results, indent=2))

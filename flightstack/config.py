@@ -90,7 +90,7 @@ class LoopSettings:
     def rates(self, rate_hz: float | None = None) -> RateTable:
         """The loop's rates table (``flightstack/rates.py``) at ``rate_hz`` (default: this one's)."""
         base = self.rate_hz if rate_hz is None else rate_hz
-        return RateTable(base, {"control": base, "log": base, "progress": self.progress_hz})
+        return RateTable(base, {"log": base, "progress": self.progress_hz})
 
 
 @dataclass(frozen=True)

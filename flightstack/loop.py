@@ -22,7 +22,8 @@ Onboard log (CSV with a header, ``LOG_COLUMNS``): per tick ``time_usec`` of the 
 answered, the mode after the tick, the reference position [m] ENU (the measured position
 while on the ground), the measured position [m] ENU, the rotor commands [rad/s] (zeros
 with the motors stopped), the saturation flag, the tick's compute time [us] (decoding
-the sample, the vehicle's logic, encoding and sending the answer) and, in real time, the
+the sample, the vehicle's logic, encoding and sending the answer, and the ground-station
+services when there are any) and, in real time, the
 tick's period error [us] (start minus deadline; nan when the vehicle ticks on the
 sensors).
 """
@@ -40,7 +41,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.control.pipeline import StageTimes
 from flightstack.estimation.direct import state_from_measurement
 from flightstack.link.ground import GroundLink
-from flightstack.link.hil import actuator_message, new_link, sensor_data
+from flightstack.link.hil import actuator_message, encode, new_link, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.mission.commander import Mode
 from flightstack.rates import RateTable
@@ -73,7 +74,21 @@ class RunSummary:
     """(time_usec, what happened): the mode changes and the failsafe"""
     stages_us: dict = field(default_factory=dict)
     """p50 / p99 / max [us] per stage of the ticks the controller ran: estimate, predict, reference,
-    control, mixer; and link (decoding the sample, encoding and sending the answer) on every tick"""
+    control, mixer; link (decoding the sample, encoding and sending the answer) and gcs (the ground-station
+    services, ``link/ground.py``) on every tick"""
+
+
+def _paired(msg, pending: dict):
+    """Collect HIL_SENSOR and ODOMETRY by ``time_usec``; the SensorData of a pair once both are in, else None."""
+    kind = msg.get_type()
+    if kind not in ("HIL_SENSOR", "ODOMETRY"):
+        return None
+    pair = pending.setdefault(msg.time_usec, {})
+    pair[kind] = msg
+    if len(pair) < 2:
+        return None
+    del pending[msg.time_usec]
+    return sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
 
 
 class VehicleLoop:
@@ -86,12 +101,12 @@ class VehicleLoop:
         self.sensor_timeout_s = sensor_timeout_s
         self.end_usec = None if end_s is None else round(end_s * 1e6)
         self.end_reason = end_reason
+        """what the summary says when the run ends at ``end_s``"""
         rate = vehicle.pipeline.controller.rate_hz
-        self.rates = rates if rates is not None else RateTable(rate, {"control": rate, "log": rate, "progress": 1.0})
+        self.rates = rates if rates is not None else RateTable(rate, {"log": rate, "progress": 1.0})
         if self.rates.base_rate_hz != rate:
             raise ValueError(
                 f"the rates table's base {self.rates.base_rate_hz:g} Hz is not the control rate {rate:g} Hz")
-        """what the summary says when the run ends at ``end_s``"""
         self.mav = new_link(1, 1)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock = self.endpoint.sock
@@ -102,6 +117,8 @@ class VehicleLoop:
         self.events: list[tuple[int, str]] = []
         self._decode_ns = 0
         self._t_usec = 0
+        self._started = False
+        """the sensors have started (until then the vehicle announces itself with HEARTBEATs)"""
         self.ground = ground
         """the MAVLink services to the ground station (link/ground.py), or None"""
 
@@ -111,7 +128,7 @@ class VehicleLoop:
     def _heartbeat(self, state: int) -> None:
         hb = mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
-        self.sock.sendto(hb.pack(self.mav), self.sitl)
+        self.sock.sendto(encode(self.mav, hb), self.sitl)
 
     def _next_sample(self, deadline: float, pending: dict):
         """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None."""
@@ -120,34 +137,26 @@ class VehicleLoop:
             try:
                 data, _ = self.sock.recvfrom(65536)
             except TimeoutError:
-                if not pending.get("started"):
+                if not self._started:
                     self._heartbeat(mavlink.MAV_STATE_STANDBY)
                 continue
             t0 = time.perf_counter_ns()
             for msg in self.mav.parse_buffer(data) or []:
-                if msg.get_type() in ("HIL_SENSOR", "ODOMETRY"):
-                    pending.setdefault(msg.time_usec, {})[msg.get_type()] = msg
-                    pair = pending[msg.time_usec]
-                    if len(pair) == 2:
-                        del pending[msg.time_usec]
-                        sample = sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
-                        self._decode_ns = time.perf_counter_ns() - t0
-                        return sample
+                sample = _paired(msg, pending)
+                if sample is not None:
+                    self._decode_ns = time.perf_counter_ns() - t0
+                    return sample
         return None
 
     def _newest_sample(self, pending: dict):
         """Real time: everything that has arrived, without waiting; the newest complete sample or None."""
         newest, t0 = None, time.perf_counter_ns()
         for msg in self.endpoint.waiting(self.mav):
-            if msg.get_type() not in ("HIL_SENSOR", "ODOMETRY"):
-                continue
-            pair = pending.setdefault(msg.time_usec, {})
-            pair[msg.get_type()] = msg
-            if len(pair) == 2:
-                del pending[msg.time_usec]
+            sample = _paired(msg, pending)
+            if sample is not None:
                 if newest is not None:
                     self.dropped += 1
-                newest = sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
+                newest = sample
         self._decode_ns = time.perf_counter_ns() - t0
         return newest
 
@@ -166,7 +175,7 @@ class VehicleLoop:
                 yield m
             elif time.monotonic() - last > self.sensor_timeout_s:
                 yield None
-            elif not pending.get("started") and sched.k % 50 == 0:
+            elif not self._started and sched.k % 50 == 0:
                 self._heartbeat(mavlink.MAV_STATE_STANDBY)
 
     def run(self) -> RunSummary:
@@ -197,24 +206,24 @@ class VehicleLoop:
         while self.end_usec is None or t_usec < self.end_usec:
             m = next(samples)
             if m is None:
-                self.sock.sendto(actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
-                                                  lockstep=True).pack(self.mav), self.sitl)
+                self.sock.sendto(encode(self.mav, actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
+                                                                   lockstep=True)), self.sitl)
                 status, reason = EXIT_SENSOR_LOSS, (
                     f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped")
                 self.events.append((t_usec, reason))
                 print(f"flightstack run: {reason}", file=sys.stderr, flush=True)
                 break
-            pending["started"] = True
+            self._started = True
             c0 = time.perf_counter_ns()
-            commanded = []
+            measured, commanded = state_from_measurement(m), []
             if self.ground is not None:
-                now_s, measured = time.monotonic(), state_from_measurement(m)
+                now_s = time.monotonic()
                 commanded = self.ground.before_tick(m, measured, now_s)
             cg = time.perf_counter_ns()
-            out = v.tick(m)
+            out = v.tick(m, measured)
             c1 = time.perf_counter_ns()
             msg = actuator_message(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed, lockstep=True)
-            self.sock.sendto(msg.pack(self.mav), self.sitl)
+            self.sock.sendto(encode(self.mav, msg), self.sitl)
             c2 = time.perf_counter_ns()
             if self.ground is not None:
                 self.ground.after_tick(m, measured, out, now_s)
@@ -227,7 +236,7 @@ class VehicleLoop:
                 sched.record_compute(compute[-1] * 1e-6)
             t_usec = self._t_usec = m.time_usec
             for tr in (*commanded, *out.transitions):
-                what = tr.reason if getattr(tr, "accepted", True) else f"refused: {tr.reason}"
+                what = tr.reason if tr.accepted else f"refused: {tr.reason}"
                 self.events.append((t_usec, what))
                 if self.verbose:
                     print(f"flightstack run: t = {t_usec * 1e-6:.3f} s: {what}", file=sys.stderr, flush=True)
@@ -239,9 +248,10 @@ class VehicleLoop:
                 print(f"flightstack run: t = {t_usec * 1e-6:6.1f} s  {out.mode.value:<8} altitude {m.pos[2]:6.2f} m  "
                       f"speed {np.linalg.norm(m.vel):5.2f} m/s  error {errors[-1] * 100:5.2f} cm", file=sys.stderr,
                       flush=True)
-            self.endpoint.write_row(",".join([str(t_usec), out.mode.value,
-                                              *(repr(float(x)) for x in (*ref, *m.pos, *out.rotor_speed)),
-                                              str(int(out.saturated)), f"{compute[-1]:.1f}", f"{late:.1f}"]))
+            if self.endpoint.log and self.rates.is_due("log", ticks):
+                self.endpoint.write_row(",".join([str(t_usec), out.mode.value,
+                                                  *(repr(float(x)) for x in (*ref, *m.pos, *out.rotor_speed)),
+                                                  str(int(out.saturated)), f"{compute[-1]:.1f}", f"{late:.1f}"]))
             ticks += 1
             if v.executive.finished and v.executive.autostart:
                 reason = "landed and disarmed"

@@ -14,7 +14,8 @@ The vehicle's table (``flightstack run``; the rates are configurable):
 | onboard log row | every tick | (the issue's "every tick") |
 | progress line on stderr (without ``--json``) | 1 Hz | ``[loop] progress_hz`` |
 
-The ground-station link adds its telemetry streams to the same table.
+The ground-station link runs its telemetry streams on a table of the same base
+(``TelemetryRates.table``).
 """
 
 from __future__ import annotations

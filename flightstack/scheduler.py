@@ -13,10 +13,20 @@ of each tick, and summarizes them as p50 / p99 / max and the overrun count.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+def distribution(values, empty=math.nan) -> dict[str, float]:
+    """{"p50", "p99", "max"} of the finite ``values``; each ``empty`` when there are none."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"p50": empty, "p99": empty, "max": empty}
+    return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
 
 
 @dataclass
@@ -26,16 +36,11 @@ class TimingStats:
     overruns: int = 0
 
     def summary(self) -> dict:
-        err = np.array(self.period_error_us) if self.period_error_us else np.array([np.nan])
-        comp = np.array(self.compute_us) if self.compute_us else np.array([np.nan])
         return {
             "ticks": len(self.period_error_us),
-            "period_error_us_p50": float(np.percentile(err, 50)),
-            "period_error_us_p99": float(np.percentile(err, 99)),
-            "period_error_us_max": float(np.max(err)),
+            **{f"period_error_us_{k}": v for k, v in distribution(self.period_error_us).items()},
             "overruns": self.overruns,
-            "compute_us_p50": float(np.percentile(comp, 50)),
-            "compute_us_p99": float(np.percentile(comp, 99)),
+            **{f"compute_us_{k}": v for k, v in distribution(self.compute_us).items()},
         }
 
 

@@ -19,11 +19,12 @@ import numpy as np
 
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.estimation.direct import state_from_measurement
-from flightstack.messages import SensorData
+from flightstack.messages import SensorData, State
 from flightstack.mission.commander import Mode, Transition
-from flightstack.mission.flight import FlightExecutive
+from flightstack.mission.flight import FlightExecutive, Reached
 
 STOPPED = np.zeros(4)
+STOPPED.setflags(write=False)  # handed out as the command of every tick with the motors stopped
 
 
 @dataclass(frozen=True)
@@ -37,8 +38,8 @@ class TickOutput:
     """the mode after this tick's transitions"""
     saturated: bool
     """the mixer clamped or scaled the command"""
-    transitions: tuple[Transition, ...]
-    """what changed at this tick, in order"""
+    transitions: tuple[Transition | Reached, ...]
+    """what changed at this tick, in order: mode changes and waypoints reached"""
 
 
 class Vehicle:
@@ -52,10 +53,12 @@ class Vehicle:
     def mode(self) -> Mode:
         return self.executive.mode
 
-    def tick(self, measurement: SensorData) -> TickOutput:
+    def tick(self, measurement: SensorData, measured: State | None = None) -> TickOutput:
+        """``measured``: the state read directly from ``measurement``, if the caller has it already."""
         ex, p = self.executive, self.pipeline
         was = ex.mode
-        transitions = tuple(ex.update(state_from_measurement(measurement), measurement.time_usec))
+        measured = measured if measured is not None else state_from_measurement(measurement)
+        transitions = tuple(ex.update(measured, measurement.time_usec))
         apply_usec = measurement.time_usec + p.period_usec
         if not ex.mode.airborne:
             self._flying = False
@@ -63,7 +66,7 @@ class Vehicle:
         if not self._flying:
             on_rotors = was.airborne  # started in the air: hovering; from the ground: rotors stopped
             wrench = None if on_rotors else (0.0, np.zeros(3))
-            p.reset(state_from_measurement(measurement), wrench)
+            p.reset(measured, wrench)
             self._flying = True
         cmd = p.tick(measurement)
         return TickOutput(cmd.time_usec, cmd.rotor_speed, True, ex.mode, cmd.saturated, transitions)

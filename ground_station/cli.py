@@ -110,13 +110,15 @@ def default_tlog() -> Path:
 def _fly(args) -> int:
     from pymavlink.dialects.v20 import common as mavlink
 
+    from ground_station.client import CommandError
     from ground_station.mission_client import MissionClient
     from ground_station.missions import read_mission_file
 
     items = read_mission_file(args.file)
     tlog = Path(args.log) if args.log else default_tlog()
     positions = [it for it in items if it.command in (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LAND)]
-    ends_landing = any(it.command in (mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) for it in items)
+    ends_rtl = any(it.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH for it in items)
+    ends_landing = ends_rtl or any(it.command == mavlink.MAV_CMD_NAV_LAND for it in items)
     print(f"gcs: flying {args.file} ({len(items)} items); recording {tlog}", file=sys.stderr, flush=True)
     with _session(args, str(tlog)) as s:
         MissionClient(s.conn, s.target_system, s.target_component).upload(items, progress=_progress)
@@ -128,11 +130,13 @@ def _fly(args) -> int:
         print("gcs: mission started", file=sys.stderr, flush=True)
         last = positions[-1].seq if positions else len(items) - 1
 
-        def finished() -> bool:
+        def finished() -> bool:  # the last position item reached (an RTL has none), then landed or hovering
             reached = s.latest("MISSION_ITEM_REACHED")
-            if ends_landing:
-                return s.mode == "disarmed"
-            return s.mode == "hold" and reached is not None and reached.seq >= last
+            at_end = (reached is not None and reached.seq >= last) or not positions
+            if s.mode == "disarmed" and not (at_end or ends_rtl):
+                raise CommandError("the vehicle landed and disarmed before the end of the mission (a failsafe?); "
+                                   "its messages are in the log", None)
+            return s.mode == ("disarmed" if ends_landing else "hold") and (at_end or ends_rtl)
 
         _wait_for(s, finished, "the end of the mission", args.timeout, len(items))
         s.pump(0.5)  # the last telemetry into the log

@@ -22,6 +22,8 @@ from typing import Self
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.commands import CUSTOM_MODES
+from flightstack.link.gcs import parse_link
+from ground_station.link_io import VehicleClient
 from ground_station.mission_client import mavlink2_connection
 from ground_station.telemetry import TlogWriter
 
@@ -38,26 +40,36 @@ class CommandError(Exception):
         self.result = result
 
 
-def link_device(spec: str) -> str:
-    """A mavutil device for a link spec: ``udpin:HOST:PORT`` as it is, ``serial:DEVICE:BAUD`` -> ``DEVICE,BAUD``."""
-    if spec.startswith("serial:"):
-        device, _, baud = spec[len("serial:"):].rpartition(":")
-        if not device or not baud.isdigit():
-            raise ValueError(f"a serial link is serial:DEVICE:BAUD, got {spec!r}")
-        return f"{device},{baud}"
-    if not spec.startswith(("udpin:", "udpout:", "tcp:")):
-        raise ValueError(f"a link is udpin:HOST:PORT, udpout:HOST:PORT or serial:DEVICE:BAUD, got {spec!r}")
-    return spec
+def gcs_heartbeat():
+    """The ground station's HEARTBEAT (MAV_TYPE_GCS, no autopilot, active)."""
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                             mavlink.MAV_STATE_ACTIVE, 3)
+
+
+def connect(link: str):
+    """A MAVLink 2 connection for ``udpin:``/``udpout:``/``tcp:`` HOST:PORT (as mavutil takes them) or
+    ``serial:DEVICE:BAUD`` (parsed as the vehicle parses its own links, ``flightstack/link/gcs.py``)."""
+    if link.startswith("serial:"):
+        spec = parse_link(link)
+        return mavlink2_connection(spec.device, baud=spec.baud)
+    if not link.startswith(("udpin:", "udpout:", "tcp:")):
+        raise ValueError(f"a link is udpin:HOST:PORT, udpout:HOST:PORT or serial:DEVICE:BAUD, got {link!r}")
+    return mavlink2_connection(link)
 
 
 class Session:
     def __init__(self, link: str = "udpin:127.0.0.1:14550", *, tlog: str | None = None,
                  signing_key: bytes | None = None, timeout_s: float = 30.0):
-        device = link_device(link)
-        if device.startswith("/") or "," in device:
-            self.conn = mavlink2_connection(device.split(",")[0], baud=int(device.split(",")[1]))
-        else:
-            self.conn = mavlink2_connection(device)
+        self.conn = connect(link)
+        # the heartbeat thread and the caller both send: one at a time, or two signed packets can share a
+        # signing timestamp and the vehicle refuses the second as a replay
+        lock, send = threading.Lock(), self.conn.mav.send
+
+        def locked_send(msg, *args, **kwargs):
+            with lock:
+                send(msg, *args, **kwargs)
+
+        self.conn.mav.send = locked_send
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.tlog = TlogWriter(tlog) if tlog else None
@@ -70,15 +82,13 @@ class Session:
 
     def _heartbeats(self) -> None:
         while not self._stop.wait(1.0):
-            self.conn.mav.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
-                                                                 0, 0, mavlink.MAV_STATE_ACTIVE, 3))
+            self.conn.mav.send(gcs_heartbeat())
 
     def _wait_for_vehicle(self, timeout_s: float) -> tuple[int, int]:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             # the vehicle sends first; a heartbeat of ours tells a listening vehicle (serial) we are here
-            self.conn.mav.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
-                                                                 0, 0, mavlink.MAV_STATE_ACTIVE, 3))
+            self.conn.mav.send(gcs_heartbeat())
             msg = self.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
             if msg is not None and msg.type != mavlink.MAV_TYPE_GCS:
                 return msg.get_srcSystem(), msg.get_srcComponent()
@@ -120,31 +130,33 @@ class Session:
 
     # --- commands -------------------------------------------------------------------
     def command(self, command: int, *params: float, timeout_s: float = 1.5, retries: int = 3) -> None:
+        CommandClient(self.conn, self.target_system, self.target_component, timeout_s, retries).send(command, *params)
+
+
+class CommandClient(VehicleClient):
+    """COMMAND_LONG and its COMMAND_ACK, re-sent on timeout (``confirmation`` counts the tries)."""
+
+    RECEIVED = ("COMMAND_ACK", "STATUSTEXT")
+
+    def __init__(self, conn, target_system: int, target_component: int, timeout_s: float = 1.5, retries: int = 3):
+        super().__init__(conn, target_system, target_component, timeout_s, retries, clock=time.monotonic)
+
+    def send(self, command: int, *params: float) -> None:
+        """Raise CommandError unless the vehicle ACCEPTED ``command`` (its reason, from the STATUSTEXT, included)."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
-        text = None
-        for attempt in range(retries + 1):
-            self.conn.mav.send(mavlink.MAVLink_command_long_message(self.target_system, self.target_component,
-                                                                    command, attempt, *p))
-            deadline = time.monotonic() + timeout_s
-            while time.monotonic() < deadline:
-                msg = self.conn.recv_match(type=["COMMAND_ACK", "STATUSTEXT"], blocking=True,
-                                           timeout=max(deadline - time.monotonic(), 0.0))
-                if msg is None:
-                    break
-                if msg.get_type() == "STATUSTEXT":
-                    if msg.severity <= mavlink.MAV_SEVERITY_WARNING:
-                        text = msg.text
-                    continue
-                if msg.command != command:
+        name = mavlink.enums["MAV_CMD"][command].name
+        self._forget_texts()
+        for attempt in range(self.retries + 1):
+            self._send(mavlink.MAVLink_command_long_message(self.target_system, self.target_component, command,
+                                                            attempt, *p))
+            deadline = self._clock() + self.timeout_s
+            while (msg := self._recv(deadline)) is not None:
+                if msg.get_type() != "COMMAND_ACK" or msg.command != command:
                     continue
                 if msg.result == mavlink.MAV_RESULT_ACCEPTED:
                     return
                 # the reason comes in a STATUSTEXT just before the ACK; give a late one a moment
-                late = self.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.2) if text is None else None
-                if late is not None:
-                    text = late.text
-                name = mavlink.enums["MAV_RESULT"][msg.result].name
-                cmd = mavlink.enums["MAV_CMD"][command].name
-                raise CommandError(f"{cmd} refused: {name}" + (f": {text}" if text else ""), msg.result)
-        cmd = mavlink.enums["MAV_CMD"][command].name
-        raise CommandError(f"{cmd}: no COMMAND_ACK after {retries + 1} tries of {timeout_s:g} s", None)
+                text = self._wait_for_text(self._clock() + 0.2, self._texts.latest)
+                result = mavlink.enums["MAV_RESULT"][msg.result].name
+                raise CommandError(f"{name} refused: {result}" + (f": {text}" if text else ""), msg.result)
+        raise CommandError(f"{name}: no COMMAND_ACK after {self.retries + 1} tries of {self.timeout_s:g} s", None)

@@ -15,16 +15,14 @@ and the logs of the two processes (``sitl.log``, ``vehicle.log``, ``truth.csv``,
 
 from __future__ import annotations
 
-import argparse
 import subprocess
 import sys
-import time
 from datetime import datetime
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.mission.items import MissionItem
+from flightstack.mission.items import MissionItem, float_to_xy
 from flightstack.mission.scenarios import load_scenario
 from ground_station.missions import write_mission_file
 
@@ -38,7 +36,7 @@ def demo_mission() -> list[MissionItem]:
     enu = mavlink.MAV_FRAME_LOCAL_ENU
 
     def xy(v: float) -> int:
-        return round(v * 1e4)
+        return float_to_xy(enu, v)
 
     first, last = wps.positions[0], wps.positions[-1]
     items = [MissionItem(0, enu, mavlink.MAV_CMD_NAV_TAKEOFF, x=xy(first[0]), y=xy(first[1]), z=float(first[2])),
@@ -51,7 +49,7 @@ def demo_mission() -> list[MissionItem]:
     return items
 
 
-def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
+def run_demo(out: Path | None = None) -> int:
     from sitl.processes import free_port, lockstep_cpu, stop_processes
 
     out = out if out is not None else Path(f"demo-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
@@ -59,7 +57,7 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
     mission = out / "demo.waypoints"
     items = demo_mission()
     write_mission_file(mission, items)
-    sitl_port, gcs_port = free_port(), link_port or free_port()
+    sitl_port, gcs_port = free_port(), free_port()
     cpu = str(lockstep_cpu())  # lockstep: the two take turns, one CPU hands over fastest
     start = items[2]
     print(f"gcs demo: the thesis's spiral from the ground, through sitl, flightstack and gcs on loopback; "
@@ -69,16 +67,19 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
         try:
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "sitl.cli", "serve", "--port", str(sitl_port), "--timeout", "60", "--cpu", cpu,
-                 "--start", f"{start.x / 1e4},{start.y / 1e4},0", "--log", str(out / "truth.csv")],
+                 "--start", f"{start.x_value},{start.y_value},0", "--log", str(out / "truth.csv")],
                 stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True))
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}",
                  "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
                 stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True))
+            from ground_station.cli import EXIT_INTERRUPTED
             from ground_station.cli import main as gcs
 
             status = gcs(["--link", f"udpin:127.0.0.1:{gcs_port}", "fly", str(mission), "--log",
                           str(out / "flight.tlog")])
+            if status == EXIT_INTERRUPTED:  # gcs took the Ctrl-C itself
+                raise KeyboardInterrupt
             if status != 0:
                 print(f"gcs demo: the flight failed; see {out / 'vehicle.log'} and {out / 'sitl.log'}",
                       file=sys.stderr)
@@ -90,13 +91,5 @@ def run_demo(out: Path | None = None, link_port: int | None = None) -> int:
             return 130
         finally:
             stop_processes(procs)
-            time.sleep(0.1)
     print(f"gcs demo: done; the mission, the telemetry log, the figures and the process logs are in {out.resolve()}")
     return status
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="gcs demo", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, help="the folder (default demo-DATE-TIME here)")
-    args = parser.parse_args(argv)
-    return run_demo(args.out)

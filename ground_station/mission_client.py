@@ -39,8 +39,6 @@ from ground_station.link_io import VehicleClient
 Progress = Callable[[int, int], None]
 """progress callback: (items done, total)"""
 
-STATUSTEXT_LEN = 50
-"""characters in one STATUSTEXT chunk"""
 TEXT_GRACE_S = 0.25
 """longest wait [s] for the STATUSTEXT of a refusal whose MISSION_ACK came first"""
 

@@ -40,6 +40,8 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightstack.link.parameter_table import PARAM_ID_CHARS, float32_value
+from flightstack.link.parameters import param_id
 from ground_station.link_io import VehicleClient
 
 Progress = Callable[[int, int], None]
@@ -47,7 +49,6 @@ Progress = Callable[[int, int], None]
 
 TEXT_GRACE_S = 0.25
 """longest wait [s] for the STATUSTEXT explaining a refusal, or for the PARAM_VALUE after a STATUSTEXT"""
-PARAM_ID_CHARS = 16
 
 _REAL_TYPES = (mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_REAL64)
 
@@ -83,18 +84,12 @@ class ParamError(Exception):
         """the vehicle's STATUSTEXT about it, None if none arrived"""
 
 
-def _param_id(raw: str | bytes) -> str:
-    if isinstance(raw, (bytes, bytearray)):
-        raw = bytes(raw).decode("ascii", errors="replace")
-    return raw.split("\0", 1)[0]
-
-
 def decode_value(param_value: float, param_type: int) -> int | float:
     """The value a C-cast ``param_value`` carries: an int for the integer types, a float for REAL32/REAL64
     (the shortest decimal of the float32)."""
     x = float(param_value)
     if param_type in _REAL_TYPES or not math.isfinite(x) or x != math.floor(x):
-        return float(str(np.float32(x)))
+        return float32_value(x)
     return int(x)
 
 
@@ -191,7 +186,7 @@ class ParamClient(VehicleClient):
                                                           name.encode("ascii"), index)
 
     def _remember(self, msg) -> str:
-        name = _param_id(msg.param_id)
+        name = param_id(msg.param_id)
         self.types[name] = int(msg.param_type)
         return name
 
@@ -235,7 +230,7 @@ class ParamClient(VehicleClient):
                 if text_deadline_s is None and self._text_about(name) is not None:
                     text_deadline_s = self._clock() + min(self.timeout_s, TEXT_GRACE_S)
                 continue
-            if _param_id(msg.param_id) == name:
+            if param_id(msg.param_id) == name:
                 self._remember(msg)
                 return msg
 

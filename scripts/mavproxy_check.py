@@ -17,7 +17,6 @@ too far away (the vehicle refuses it, naming the distance).
 from __future__ import annotations
 
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,7 @@ from pathlib import Path
 
 from flightstack.config import LoopSettings
 from flightstack.mission.geodesy import enu_to_geodetic
-from sitl.processes import free_port
+from sitl.processes import free_port, stop_processes
 
 SQUARE_ENU = [(22, 0, 0, 2.5), (16, 0, 0, 2.5), (16, 4, 0, 2.5), (16, 4, 4, 3.0), (21, 4, 4, 0.0)]
 
@@ -56,9 +55,9 @@ def main() -> int:
                                    "--gcs", f"udp:127.0.0.1:{gcs_port}"], stderr=subprocess.DEVNULL,
                                   stdout=subprocess.DEVNULL)]
         try:
-            proxy = subprocess.Popen([mavproxy, f"--master=udpin:127.0.0.1:{gcs_port}", "--nowait",
+            procs.append(proxy := subprocess.Popen([mavproxy, f"--master=udpin:127.0.0.1:{gcs_port}", "--nowait",
                                       f"--state-basedir={tmp}"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, cwd=tmp)
+                                     stderr=subprocess.STDOUT, text=True, cwd=tmp))
             for command, wait_s in ((None, 5), (f"wp load {wp}", 6), ("wp list", 5), ("arm throttle", 4),
                                     ("exit", 0)):
                 if command:
@@ -67,12 +66,7 @@ def main() -> int:
                 time.sleep(wait_s)
             out, _ = proxy.communicate(timeout=30)
         finally:
-            for p in reversed(procs):
-                p.send_signal(signal.SIGTERM)
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+            stop_processes(procs)
     checks = {f"wp load: {n} items accepted": f"Loaded {n} waypoints" in out
               and "MISSION_ACK: TYPE_MISSION: ACCEPTED" in out,
               f"wp list: {n} items listed back": f"Requesting {n} waypoints" in out,

@@ -67,16 +67,17 @@ def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 6
     also when something fails in between. ``progress(elapsed_s)`` is called about once a
     second while the vehicle flies."""
     port = free_port()
-    sitl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), *sitl_args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    vehicle = subprocess.Popen([sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}",
-                                *vehicle_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs: list[subprocess.Popen] = []
     try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), *sitl_args],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        procs.append(subprocess.Popen([sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}",
+                                       *vehicle_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        sitl, vehicle = procs
         v_out, v_err = _wait(vehicle, timeout_s, progress)
         s_out, s_err = sitl.communicate(timeout=30)
+    except subprocess.TimeoutExpired as exc:
+        raise RuntimeError(f"the flight did not end within {exc.timeout:g} s; both processes were stopped") from None
     finally:
-        for proc in (vehicle, sitl):
-            if proc.poll() is None:
-                proc.kill()
-                proc.communicate()
+        stop_processes(procs, grace_s=2.0)  # a no-op when both have ended
     return Finished(vehicle.returncode, v_out, v_err, sitl.returncode, s_out, s_err)

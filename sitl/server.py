@@ -31,7 +31,7 @@ on a signal. The period error and the compute time per tick are reported at the 
 
 Every tick appends a row to the truth log: ``time_usec``, the true position [m] ENU,
 velocity [m/s] ENU, quaternion (w, x, y, z) ENU<-FLU, body rate [rad/s] FLU, rotor
-speeds [rad/s] and the rotor commands held over the tick [rad/s]: 21 columns of a CSV
+speeds [rad/s] and the rotor commands held over the tick [rad/s]: 22 columns of a CSV
 file with a header line.
 """
 
@@ -45,9 +45,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.link.hil import new_link, odometry_covariances, rotor_command, sensor_messages
+from flightstack.link.hil import encode, new_link, odometry_covariances, rotor_command, sensor_messages
 from flightstack.link.udp import LoopbackEndpoint
-from flightstack.scheduler import DeadlineScheduler
+from flightstack.scheduler import DeadlineScheduler, distribution
 from sitl.impairment import DelayLine, LinkImpairment
 
 LOG_COLUMNS = ("time_usec,x,y,z,vx,vy,vz,qw,qx,qy,qz,p,q,r,w1,w2,w3,w4,cmd1,cmd2,cmd3,cmd4")
@@ -103,12 +103,10 @@ class SitlServer:
         self.stats.events.append(message)
         print(f"sitl serve: {message}", file=sys.stderr, flush=True)
 
-    def _send_sample(self):
-        """Sample the sensors now and send HIL_SENSOR + ODOMETRY in one datagram; the sample."""
+    def _sample(self):
+        """Sample the sensors now: (the sample, HIL_SENSOR + ODOMETRY as one datagram)."""
         sample = self.world.sample()
-        hil, odo = sensor_messages(sample, self.covariances)
-        self.sock.sendto(hil.pack(self.mav) + odo.pack(self.mav), self.vehicle)
-        return sample
+        return sample, encode(self.mav, *sensor_messages(sample, self.covariances))
 
     def _rotors(self, msg) -> np.ndarray:
         """The rotor commands of an answer; bad controls are reported and stop the motors for the period."""
@@ -225,10 +223,8 @@ class SitlServer:
                 self.stats.timeouts += 1
                 self._say(f"no answer from the vehicle for {self.timeout_s:g} s: holding the last command")
             silent = time.monotonic() - self._last_heard > self.timeout_s
-            sample = self.world.sample()
-            hil, odo = sensor_messages(sample, self.covariances)
+            sample, data = self._sample()
             self._sent_at[sample.time_usec] = time.monotonic()
-            data = hil.pack(self.mav) + odo.pack(self.mav)
             if self.impairment.active:
                 self._down.push(data, self._sent_at[sample.time_usec])
                 for _, due in self._down.due(time.monotonic()):
@@ -247,9 +243,8 @@ class SitlServer:
         self._write_timing_log(sched.stats)
 
     def _latency_summary(self) -> dict:
-        lat = np.array(list(self.latency_us.values())) if self.latency_us else np.array([np.nan])
-        return {"latency_us_p50": float(np.percentile(lat, 50)), "latency_us_p99": float(np.percentile(lat, 99)),
-                "latency_us_max": float(np.max(lat)), "answered": len(self.latency_us)}
+        return {**{f"latency_us_{k}": v for k, v in distribution(list(self.latency_us.values())).items()},
+                "answered": len(self.latency_us)}
 
     def _write_timing_log(self, stats) -> None:
         """One row per tick: sample time_usec, period error [us], compute [us], latency of its answer [us]."""
@@ -281,7 +276,8 @@ class SitlServer:
             self.stats.wall_s = time.monotonic() - wall0
             return self.stats
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
-            sample = self._send_sample()
+            sample, data = self._sample()
+            self.sock.sendto(data, self.vehicle)
             answer = self._await_answer(sample.time_usec)
             if answer is None:
                 break

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flightstack.scheduler import distribution
 from sitl.processes import fly_both
 
 
@@ -47,18 +48,12 @@ class TimingReport:
     tracking_max_m: float
 
     def summary(self) -> dict:
-        def dist(x):
-            x = x[np.isfinite(x)]
-            if len(x) == 0:
-                return {"p50": None, "p99": None, "max": None}
-            return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
-
         t = self.sitl["timing"]
         return {
             **self.settings,
-            "sitl_period_error_us": dist(self.sitl_period_error_us),
-            "vehicle_period_error_us": dist(self.vehicle_period_error_us),
-            "latency_us": dist(self.latency_us),
+            "sitl_period_error_us": distribution(self.sitl_period_error_us, None),
+            "vehicle_period_error_us": distribution(self.vehicle_period_error_us, None),
+            "latency_us": distribution(self.latency_us, None),
             "stages_us": self.vehicle.get("stages_us", {}),
             "sitl_overruns": t["overruns"],
             "vehicle_overruns": self.vehicle["timing"].get("overruns"),

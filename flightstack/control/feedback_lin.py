@@ -27,7 +27,7 @@ loop rate (``dlqr_zoh``, weights ``q`` (14,) on e in that order and ``r`` (4,) o
 
 xi'' and xi''' of the vehicle in e are the model's, from the measured attitude and
 Euler rates and the controller's own F and F_dot (ERRATA 10), never from differencing
-measurements. psi errors are wrapped to [-pi, pi).
+measurements. psi errors are wrapped to (-pi, pi].
 
 **Integration of F, F_dot.** Over one period dt with u_f held they are advanced
 exactly: F += F_dot dt + u_f dt^2 / 2, F_dot += u_f dt. The plant holds one thrust

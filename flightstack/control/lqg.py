@@ -211,6 +211,7 @@ class LQG(Controller):
         self._hover: Wrench = (params.weight_n, np.zeros(3))
         self._applied: dict[int, Wrench] = {}
         self._told: set[int] = set()
+        self._request: tuple[int, float, np.ndarray] | None = None
         self._next_ref: tuple[int, ReferencePoint] | None = None
         self._meas_usec: int | None = None
 
@@ -235,6 +236,12 @@ class LQG(Controller):
 
     def _applied_at(self, time_usec: int) -> Wrench:
         """The wrench in force at ``time_usec``: the latest applied at or before it (the hover before any)."""
+        if self._request is not None:  # a request nobody reported as applied: what the mixer makes of it
+            apply_usec, thrust, torque = self._request
+            self._request = None
+            if apply_usec not in self._told:
+                out = self.mixer.allocate(thrust, torque)
+                self._applied[apply_usec] = (out.thrust, out.torque)
         held = [key for key in self._applied if key <= time_usec]
         if not held:
             return self._hover
@@ -254,6 +261,7 @@ class LQG(Controller):
         self.filter.initialize(x, self._initial_covariance(), ref, time_usec)
         self._applied.clear()
         self._told.clear()
+        self._request = None
         self._next_ref = None
         self._meas_usec = None
 
@@ -310,7 +318,5 @@ class LQG(Controller):
         if self._meas_usec is not None:
             apply_usec = self._meas_usec + self.period_usec
             self._next_ref = (apply_usec, ref)
-            if apply_usec not in self._told:
-                out = self.mixer.allocate(thrust, torque)
-                self._applied[apply_usec] = (out.thrust, out.torque)
+            self._request = (apply_usec, thrust, torque)  # mixed only if no applied() report comes
         return thrust, torque

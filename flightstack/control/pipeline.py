@@ -26,6 +26,7 @@ from flightstack.control.base import Controller, Wrench
 from flightstack.messages import Command, FlatSample, Reference, SensorData, State
 from flightstack.model.flatness import FlatnessMap
 from flightstack.model.mixer import Mixer
+from flightstack.scheduler import distribution
 from flightstack.trajectory.base import Trajectory
 
 
@@ -43,20 +44,25 @@ def _row(stacked, k: int, cls):
 
 
 class ReferenceTable:
-    """The references at every tick time k / rate of a trajectory, computed in one pass."""
+    """The references at every tick time k / rate of a trajectory, computed in one vectorized pass; each row
+    is unpacked into its ``Reference`` when first looked up (unpacking them all up front cost some 25 us a
+    row, most of a second for a long mission, in the tick that starts it)."""
 
     def __init__(self, trajectory: Trajectory, flatness: FlatnessMap, rate_hz: float, tail_s: float = 0.0):
         n = int(np.ceil((trajectory.duration + tail_s) * rate_hz)) + 2
         self.rate_hz = rate_hz
-        stacked = flatness.reference(trajectory.sample(np.arange(n) / rate_hz))
-        self._rows = [_row(stacked, k, Reference) for k in range(n)]
+        self._stacked = flatness.reference(trajectory.sample(np.arange(n) / rate_hz))
+        self._rows: list[Reference | None] = [None] * n
 
     def __len__(self) -> int:
         return len(self._rows)
 
     def at(self, time_s: float) -> Reference:
-        k = round(time_s * self.rate_hz)
-        return self._rows[min(max(k, 0), len(self._rows) - 1)]
+        k = min(max(round(time_s * self.rate_hz), 0), len(self._rows) - 1)
+        row = self._rows[k]
+        if row is None:
+            row = self._rows[k] = _row(self._stacked, k, Reference)
+        return row
 
 
 class ReferenceSource(Protocol):
@@ -140,5 +146,4 @@ class StageTimes:
 
     def summary(self) -> dict[str, dict[str, float]]:
         """p50 / p99 / max [us] of each stage that was timed."""
-        return {name: {"p50": float(np.percentile(v, 50)) / 1e3, "p99": float(np.percentile(v, 99)) / 1e3,
-                       "max": float(np.max(v)) / 1e3} for name, v in self.ns.items() if v}
+        return {name: distribution(np.array(v) / 1e3) for name, v in self.ns.items() if v}

@@ -27,7 +27,7 @@ delta_y~ = y - C~ x_ref with C~ = [I_9, 0_(9x3)]; the angular velocity is not me
 as in (2.29). The yaw innovation is wrapped to (-pi, pi].
 
 **Covariances.** W (measurement, 2.34) = diag(sigma_pos^2 I3, sigma_vel^2 I3, sigma_att^2 I3)
-from the sensor settings (``sitl.sensors.SensorNoise``): the attitude noise is a small
+from the sensor settings (``flightstack.estimation.noise.SensorNoise``): the attitude noise is a small
 rotation with per-axis std sigma_att about body axes, and near hover (theta = 0, where
 W(theta, psi) is orthogonal) each Euler angle then has std sigma_att. The thesis
 requires W strictly positive definite ("no sensor without noise"); a zero std is floored

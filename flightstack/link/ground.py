@@ -44,6 +44,12 @@ from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer
 from flightstack.mission.semantics import MissionRefused, PlannedMission, items_from, plan_mission
 from flightstack.vehicle import TickOutput, Vehicle
 
+RESTART_ONLY = {
+    "LOOP_RATE_HZ": "the loop rate is the simulator's too: restart both with --rate",
+    "LOOP_SENS_TOUT_S": "the running loop keeps its sensor timeout: set it in the config file or --sensor-timeout",
+    "LOOP_PROGRESS_HZ": "the running loop keeps its rates table: set it in the config file",
+}
+"""parameters the running vehicle cannot take: refused with the reason"""
 LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
                  Mode.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF, Mode.HOLD: mavlink.MAV_LANDED_STATE_IN_AIR,
                  Mode.MISSION: mavlink.MAV_LANDED_STATE_IN_AIR, Mode.LAND: mavlink.MAV_LANDED_STATE_LANDING,
@@ -80,8 +86,8 @@ class GroundLink:
 
     # --- parameters -------------------------------------------------------------------
     def _allow(self, parameter: Parameter, value) -> str | None:
-        if parameter.name == "LOOP_RATE_HZ":
-            return "the loop rate is the simulator's too: restart both with --rate"
+        if parameter.name in RESTART_ONLY:
+            return RESTART_ONLY[parameter.name]
         return self._disarmed_only(parameter, value)
 
     def _changed(self, parameter: Parameter, value) -> None:

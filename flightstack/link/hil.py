@@ -20,7 +20,9 @@ NED / FRD, with the field meanings of ``common.xml``:
   ``MAV_MODE_FLAG_SAFETY_ARMED`` when armed; bit 0 of ``flags`` set in lockstep (as PX4
   does); ``time_usec`` the time of the sensor sample it answers, so the sitl can match
   it, while the command takes effect one period later.
-* ``HIL_STATE_QUATERNION`` (sitl -> log): the truth, never read by the estimator.
+
+The truth is not sent: the sitl writes it to its own log (``sitl/server.py``), so only what
+the loop reads every tick crosses the link.
 """
 
 from __future__ import annotations
@@ -53,14 +55,6 @@ def _upper_triangle_diagonal(diag: np.ndarray) -> list[float]:
     for i in range(6):
         out.extend([float(diag[i])] + [0.0] * (5 - i))
     return out
-
-
-def _diagonal_of_upper_triangle(values) -> np.ndarray:
-    idx, d = 0, []
-    for i in range(6):
-        d.append(values[idx])
-        idx += 6 - i
-    return np.array(d, dtype=float)
 
 
 def odometry_covariances(noise: SensorNoise) -> tuple[list[float], list[float]]:
@@ -109,12 +103,6 @@ def sensor_data(hil, odometry) -> SensorData:
     )
 
 
-def noise_from_odometry(odometry) -> tuple[np.ndarray, np.ndarray]:
-    """(pose variances (6,), velocity variances (6,)) an ODOMETRY message states."""
-    return _diagonal_of_upper_triangle(odometry.pose_covariance), _diagonal_of_upper_triangle(
-        odometry.velocity_covariance)
-
-
 def actuator_message(rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
                      lockstep: bool):
     """HIL_ACTUATOR_CONTROLS with the rotor commands normalized by omega_max (the vehicle-side encoder)."""
@@ -139,12 +127,14 @@ def rotor_command(msg, omega_max_rad_s: float) -> tuple[np.ndarray, bool]:
     return (c * omega_max_rad_s if armed else np.zeros(ROTORS)), armed
 
 
-def truth_message(time_usec: int, quat_enu_flu: np.ndarray, body_rate_flu: np.ndarray):
-    """HIL_STATE_QUATERNION with the true attitude and body rate (position fields unused: local sim)."""
-    q = quat_enu_flu_to_ned_frd(np.asarray(quat_enu_flu, float))
-    p, qq, r = flu_to_frd(np.asarray(body_rate_flu, float))
-    return mavlink.MAVLink_hil_state_quaternion_message(int(time_usec), list(q), p, qq, r, 0, 0, 0, 0, 0, 0, 0, 0,
-                                                        0, 0, 0)
+def encode(mav: mavlink.MAVLink, *messages) -> bytes:
+    """``messages`` packed for one datagram, each with the link's next sequence number (``pack`` alone does
+    not count them, as ``MAVLink.send`` does, and a receiver counts the gaps as lost packets)."""
+    out = []
+    for msg in messages:
+        out.append(msg.pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+    return b"".join(out)
 
 
 def new_link(system_id: int, component_id: int) -> mavlink.MAVLink:

@@ -264,7 +264,7 @@ OnChange = Callable[[Parameter, Number], None]
 """``on_change(parameter, value)`` after a set that changed a value"""
 
 
-def _param_id(raw: str | bytes) -> str:
+def param_id(raw: str | bytes) -> str:
     """A param_id as received: bytes or str, up to the first null."""
     if isinstance(raw, (bytes, bytearray)):
         raw = bytes(raw).decode("ascii", errors="replace")
@@ -299,7 +299,7 @@ class ParameterServer:
             return self.all_values()
         if kind == "PARAM_REQUEST_READ":
             return self._read(msg)
-        return self._set(_param_id(msg.param_id), msg.param_value)
+        return self._set(param_id(msg.param_id), msg.param_value)
 
     def value_message(self, name: str) -> mavlink.MAVLink_param_value_message:
         """PARAM_VALUE of ``name``'s value in effect (also for the vehicle to announce a change made otherwise)."""
@@ -319,7 +319,7 @@ class ParameterServer:
     def _read(self, msg) -> list:
         index = int(msg.param_index)
         if index < 0:
-            name = _param_id(msg.param_id)
+            name = param_id(msg.param_id)
             if name not in self.store:
                 return self._text(f"unknown parameter {name}")
             return [self.value_message(name)]

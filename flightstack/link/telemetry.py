@@ -32,7 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.messages import Reference, State
 from flightstack.mission.geodesy import enu_to_geodetic
 from flightstack.model.attitude import quat_from_rotation, rotation_from_euler
-from flightstack.model.frames import enu_to_ned, flu_to_frd, rotation_enu_flu_to_ned_frd
+from flightstack.model.frames import enu_to_ned, flu_to_frd, rotation_enu_flu_to_ned_frd, zyx_angles
 from flightstack.rates import RateTable
 
 UINT16_MAX = 65535
@@ -111,14 +111,6 @@ def _rotation_ned_frd(euler) -> np.ndarray:
     return rotation_enu_flu_to_ned_frd(rotation_from_euler(_vec3(euler, "Euler angles (phi, theta, psi) [rad]")))
 
 
-def _rpy(R_ned_frd: np.ndarray) -> tuple[float, float, float]:
-    """Z-Y-X angles (roll, pitch, yaw) [rad] of R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll); yaw in (-pi, pi]."""
-    pitch = -math.asin(max(-1.0, min(1.0, R_ned_frd[2, 0])))
-    roll = math.atan2(R_ned_frd[2, 1], R_ned_frd[2, 2])
-    yaw = math.atan2(R_ned_frd[1, 0], R_ned_frd[0, 0])
-    return roll, pitch, yaw
-
-
 # ----------------------------------------------------------------------------- attitude and position
 
 
@@ -131,7 +123,7 @@ def attitude(time_boot_ms: int, state: State) -> mavlink.MAVLink_attitude_messag
     positive right wing down. ``rollspeed``, ``pitchspeed``, ``yawspeed`` [rad/s] are
     ``state.body_rate`` in body FRD (x forward, y right, z down).
     """
-    roll, pitch, yaw = _rpy(_rotation_ned_frd(state.euler))
+    roll, pitch, yaw = zyx_angles(_rotation_ned_frd(state.euler))
     p, q, r = flu_to_frd(_vec3(state.body_rate, "body rate [rad/s]"))
     return mavlink.MAVLink_attitude_message(_boot_ms(time_boot_ms), roll, pitch, yaw, p, q, r)
 
@@ -167,7 +159,7 @@ def heading_cdeg(state: State) -> int:
     R = _rotation_ned_frd(state.euler)
     if math.hypot(R[0, 0], R[1, 0]) < _SINGULAR_COS_PITCH:
         return UINT16_MAX
-    yaw_deg = math.degrees(_rpy(R)[2])
+    yaw_deg = math.degrees(zyx_angles(R)[2])
     return _round(yaw_deg * 100.0) % 36000
 
 
@@ -209,7 +201,7 @@ def position_target_local_ned(time_boot_ms: int,
     vel = enu_to_ned(_vec3(s.vel, "reference velocity [m/s]"))
     acc = enu_to_ned(_vec3(s.acc, "reference acceleration [m/s^2]"))
     R = _rotation_ned_frd(reference.euler)
-    roll, pitch, yaw = _rpy(R)
+    roll, pitch, yaw = zyx_angles(R)
     _, q, r = flu_to_frd(_vec3(reference.body_rate, "reference body rate [rad/s]"))
     type_mask = POSITION_TARGET_ALL_FIELDS
     if math.hypot(R[0, 0], R[1, 0]) < _SINGULAR_COS_PITCH:

@@ -127,6 +127,9 @@ class Reached:
     seq: int
     time_usec: int
 
+    accepted = True
+    """(as a Transition's: something that happened, not a refused command)"""
+
     @property
     def reason(self) -> str:
         return f"reached item {self.seq}"
@@ -205,7 +208,18 @@ class FlightExecutive:
     def _whole_periods(self, seconds: float) -> int:
         return math.ceil(round(seconds * 1e6) / self.period_usec) * self.period_usec
 
-    def _begin(self, mode: Mode, pieces: list[Piece], start_usec: int) -> None:
+    def _standstill(self, pos, yaw: float) -> Piece:
+        return Piece(StraightMove(pos, pos, 1.0, self.settings.ramp_s, yaw))
+
+    def _begin(self, mode: Mode, pieces: list[Piece], start_usec: int,
+               rest: tuple[np.ndarray, float] | None = None) -> None:
+        """Fly ``pieces`` in ``mode`` from ``start_usec``; with nothing to fly, rest where the reference is (or
+        at ``rest``, else at home)."""
+        if not pieces:
+            if rest is None:
+                here = self._here(start_usec).sample if self.phase is not None else None
+                rest = (here.pos, float(here.yaw)) if here is not None else (self.home, self._home_yaw)
+            pieces = [self._standstill(*rest)]
         self._pieces, self._touchdown_since = list(pieces), None
         if mode is not Mode.MISSION:
             self._targets = []
@@ -261,19 +275,16 @@ class FlightExecutive:
             pieces += [Piece(p.trajectory, reached=(m.start,))
                        for p in self._move(here, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
         self._targets = [] if any(p.reached for p in pieces) else [m.start]
+        rest = (m.start.pos, start_yaw if math.isfinite(start_yaw) else 0.0)
         if m.start_hold_s > 0:
             if not pieces:  # something to hold after: a standstill at the start
-                pieces.append(Piece(StraightMove(m.start.pos, m.start.pos, 1.0, s.ramp_s,
-                                                 start_yaw if math.isfinite(start_yaw) else 0.0)))
+                pieces.append(self._standstill(*rest))
             pieces.append(Piece(hold_s=m.start_hold_s))
         for segment, table in zip(m.segments, self._mission_tables, strict=True):
             pieces.append(Piece(segment.trajectory, table, reached=segment.waypoints))
             if segment.hold_s > 0:
                 pieces.append(Piece(hold_s=segment.hold_s))
-        if not pieces:  # a mission of one point, where the vehicle is
-            pieces.append(Piece(StraightMove(m.start.pos, m.start.pos, 1.0, s.ramp_s,
-                                             start_yaw if math.isfinite(start_yaw) else 0.0)))
-        self._begin(Mode.MISSION, pieces, apply_usec)
+        self._begin(Mode.MISSION, pieces, apply_usec, rest)  # a mission of one point, where the vehicle is: rest
 
     def _takeoff(self, apply_usec: int, altitude_m: float | None) -> None:
         s, home = self.settings, self.home
@@ -320,7 +331,7 @@ class FlightExecutive:
                 above = np.array([self.home[0], self.home[1], top])
                 pieces += self._move([here[0], here[1], top], above, self.settings.transit_speed_m_s, yaw)
                 pieces += self._landing(above, yaw)
-            self._begin(self.mode, pieces or [Piece(hold_s=self.period_usec * 1e-6)], apply_usec)
+            self._begin(self.mode, pieces, apply_usec)
             self._hold_until = None
         return t
 

@@ -10,7 +10,8 @@ world ENU, global frames about the local origin's geodetic position, altitudes a
   ``DEFAULT_RADIUS_M``; within it the item counts as reached), param4 yaw [deg, MAVLink
   heading] (NaN: the yaw mode's own, here: the previous yaw).
 * ``DO_CHANGE_SPEED``: param2 [m/s] the speed of the legs that follow (it ends a leg too, so
-  the new speed is flown from a rest at the last waypoint).
+  the new speed is flown from a rest at the last waypoint); speed types 0 and 1 only (along
+  the path), a climb or descent speed (2, 3) is refused.
 * ``NAV_LAND``: fly to its x, y at the last altitude, then land there; ``NAV_RETURN_TO_LAUNCH``:
   return to home and land. Either ends the mission: items after it are refused.
 
@@ -84,7 +85,7 @@ class PlannedMission:
     """hover there this long [s] before the first leg"""
     segments: tuple[Segment, ...]
     takeoff_alt_m: float | None
-    """the NAV_TAKEOFF altitude above home [m], if the mission has one"""
+    """the NAV_TAKEOFF altitude [m] world ENU z (about the local origin), if the mission has one"""
     end: str
     """"hold" (hover at the last waypoint), "land" or "rtl\""""
     end_seq: int | None
@@ -111,6 +112,9 @@ def _legs(items: Sequence[MissionItem],
             raise MissionRefused(f"item {it.seq} comes after the mission's {end.upper()}: it would not be flown",
                                  it.seq)
         if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            if it.param1 not in (0.0, 1.0):  # SPEED_TYPE 2, 3: climb and descent speeds, which legs do not have
+                raise MissionRefused(f"item {it.seq}: DO_CHANGE_SPEED of speed type {it.param1:g} (climb or descent) "
+                                     "is not supported; use 0 or 1 (the speed along the path)", it.seq)
             if legs[-1]:
                 legs.append([legs[-1][-1]])
                 speeds.append(float(it.param2))
@@ -161,7 +165,7 @@ def plan_mission(items: Sequence[MissionItem], params: VehicleParams, planner: s
     segments, notes = [], []
     length, start_hold = 0.0, 0.0
     for leg, speed in zip(legs, speeds, strict=True):
-        # consecutive items at the same point are one point (both count as reached there)
+        # consecutive items at the same point are one point (the later one is reported reached there)
         merged = [leg[0]] if leg else []
         for wp in leg[1:]:
             if np.linalg.norm(wp.pos - merged[-1].pos) < SAME_POINT_M:

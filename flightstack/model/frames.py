@@ -77,10 +77,14 @@ def mavlink_rpy_from_rotation(R_enu_flu: np.ndarray) -> tuple[float, float, floa
     Z-Y-X angles of R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll): yaw = atan2(R10, R00),
     pitch = -asin(R20), roll = atan2(R21, R22). Yaw lies in (-pi, pi].
     """
-    R = rotation_enu_flu_to_ned_frd(R_enu_flu)
-    pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
-    roll = math.atan2(R[2, 1], R[2, 2])
-    yaw = math.atan2(R[1, 0], R[0, 0])
+    return zyx_angles(rotation_enu_flu_to_ned_frd(R_enu_flu))
+
+
+def zyx_angles(R_ned_frd: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) [rad] of R_ned_frd = Rz(yaw) Ry(pitch) Rx(roll), yaw in (-pi, pi]."""
+    pitch = -math.asin(max(-1.0, min(1.0, R_ned_frd[2, 0])))
+    roll = math.atan2(R_ned_frd[2, 1], R_ned_frd[2, 2])
+    yaw = math.atan2(R_ned_frd[1, 0], R_ned_frd[0, 0])
     return roll, pitch, yaw
 
 

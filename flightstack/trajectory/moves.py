@@ -22,7 +22,7 @@ from flightstack.trajectory.speed_profile import RampCruise
 from flightstack.trajectory.yaw import ConstantYaw, WaypointYaw
 
 MIN_MOVE_S = 0.1
-"""shortest move [s]: a pure yaw turn takes at least this long"""
+"""shortest move [s]: a standstill lasts this long"""
 
 
 class StraightMove:
@@ -42,9 +42,10 @@ class StraightMove:
             peak = min(speed_m_s, self.length_m / ramp_s)
             self._profile: RampCruise | None = RampCruise(self.length_m, peak, ramp_s)
             self.duration = max(self._profile.duration, MIN_MOVE_S)
-        else:
-            self._profile, self.duration = None, MIN_MOVE_S
         yaw_end = yaw_start_rad if yaw_end_rad is None else yaw_end_rad
+        if self.length_m == 0:  # a standstill, or a turn in place: as long as two ramps, like a short move
+            self._profile = None
+            self.duration = MIN_MOVE_S if yaw_end == yaw_start_rad else 2.0 * ramp_s
         self._yaw = (ConstantYaw(yaw_start_rad) if yaw_end == yaw_start_rad
                      else WaypointYaw([0.0, self.duration], [yaw_start_rad, yaw_end]))
 

@@ -16,6 +16,15 @@ def children_of(pid: int) -> list[int]:
     return [int(p) for p in out.stdout.split()]
 
 
+def stop_tree(proc: subprocess.Popen) -> None:
+    """Kill what is left of ``proc`` and of the processes it started (they run in sessions of their own)."""
+    for pid in children_of(proc.pid):
+        subprocess.run(["kill", "-9", str(pid)], capture_output=True, check=False)
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate()
+
+
 def alive(pid: int) -> bool:
     return subprocess.run(["kill", "-0", str(pid)], capture_output=True, check=False).returncode == 0
 
@@ -32,16 +41,20 @@ def wait_for(path, text: str, timeout_s: float) -> bool:
 @pytest.mark.timeout(300)
 def test_the_demo_flies_the_spiral_and_leaves_the_log_and_the_figures(tmp_path):
     out = tmp_path / "demo"
-    proc = subprocess.run([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(out)],
-                          capture_output=True, text=True, timeout=280, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=280)
+    finally:
+        stop_tree(proc)
+    assert proc.returncode == 0, stderr[-2000:]
     names = {p.name for p in out.iterdir()}
     assert {"demo.waypoints", "flight.tlog", "flight_path_3d.png", "flight_position_error.png",
             "flight_rotor_speeds.png", "sitl.log", "vehicle.log"} <= names
     log = read_flight_log(out / "flight.tlog")
     assert log.pos_enu_m[:, 2].max() == pytest.approx(9.0, abs=0.2)  # the spiral's top
     assert "touchdown" in " ".join(s.text for s in log.status)
-    assert str(out.resolve()) in proc.stdout
+    assert str(out.resolve()) in stdout
 
 
 @pytest.mark.timeout(120)
@@ -56,8 +69,7 @@ def test_ctrl_c_stops_all_three_cleanly(tmp_path):
         _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+            stop_tree(proc)
     assert proc.returncode == 130 and "stopped" in err and "Traceback" not in err
     time.sleep(0.5)
     assert not any(alive(k) for k in kids)

@@ -14,12 +14,10 @@ from flightstack.link.hil import (
     LOCKSTEP_FLAG,
     actuator_message,
     new_link,
-    noise_from_odometry,
     odometry_covariances,
     rotor_command,
     sensor_data,
     sensor_messages,
-    truth_message,
 )
 from flightstack.messages import SensorData
 from flightstack.model.attitude import quat_from_euler
@@ -67,7 +65,8 @@ def test_fields_mean_what_common_xml_says():
     assert odo.vx == pytest.approx(1.0) and abs(odo.vy) < 1e-6  # body FRD: straight ahead
     # nose east: yaw of 90 degrees in NED, i.e. q = (cos 45, 0, 0, sin 45)
     assert np.allclose(odo.q, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], atol=1e-6)
-    pose_var, vel_var = noise_from_odometry(odo)
+    pose_var, vel_var = (np.array(cov)[[0, 6, 11, 15, 18, 20]] for cov in (odo.pose_covariance,
+                                                                          odo.velocity_covariance))  # the diagonal
     assert np.allclose(pose_var, [1e-4] * 3 + [math.radians(0.5) ** 2] * 3, rtol=1e-5)
     assert np.allclose(vel_var, [0.05**2] * 3 + [1e-4] * 3, rtol=1e-5)
 
@@ -100,9 +99,3 @@ def test_disarmed_means_motors_stopped_and_bad_controls_are_refused():
         rotor_command(wire(bad, VEHICLE, SITL), W_MAX)
     with pytest.raises(ValueError, match="finite"):
         actuator_message(np.array([1.0, np.nan, 1.0, 1.0]), W_MAX, 0, armed=True, lockstep=True)
-
-
-def test_truth_goes_out_in_ned_frd():
-    msg = wire(truth_message(5, quat_from_euler(np.array([0.0, 0.0, 0.0])), np.array([0.0, 0.0, 1.0])))
-    assert np.allclose(msg.attitude_quaternion, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], atol=1e-6)
-    assert msg.yawspeed == pytest.approx(-1.0)  # FLU +z (counter-clockwise from above) is FRD -z

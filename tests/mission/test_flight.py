@@ -246,3 +246,16 @@ def test_a_mission_uploaded_in_flight_does_not_change_the_end_of_the_one_being_f
             break
     assert swapped and executive.mode is Mode.DISARMED and world.plant.on_ground  # it landed, as its mission said
     assert executive.mission.end == "hold"  # and the next START flies the new one
+
+
+def test_a_takeoff_with_nothing_to_climb_rests_and_is_done_instead_of_failing():
+    from flightstack.mission.commander import Event
+
+    pipeline = ControlPipeline(make_controller("successive", P, 250.0))
+    executive = FlightExecutive(pipeline.table, pipeline.period_usec, FlightSettings(takeoff_alt_min_m=0.005))
+    s = state()
+    assert executive.command(Event.ARM, s, 0).accepted
+    assert executive.command(Event.TAKEOFF, s, 0, altitude_m=0.0).accepted
+    assert executive.phase is not None and np.allclose(executive.at(0.1).sample.pos, 0.0)
+    events = [t.reason.split(":")[0] for k in range(1, 60) for t in executive.update(s, k * 4000)]
+    assert events == ["takeoff done"] and executive.mode is Mode.HOLD

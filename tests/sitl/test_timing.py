@@ -25,12 +25,12 @@ def test_a_timing_run_over_an_impaired_link_reports_latency_drops_stages_and_tra
     r = json.loads(proc.stdout)
     assert r["ticks"] >= 3 * 250 and r["vehicle_reason"] == "duration reached"
     # each way 2..3 ms of link, so no answer can come back sooner than 4 ms after its sample
-    assert r["latency_us"]["p50"] >= 4000 and r["latency_us"]["max"] >= r["latency_us"]["p99"]
+    assert r["latency_us"]["p50"] >= 4000
     assert 0.1 < r["dropped_down"] / r["ticks"] < 0.3 and r["dropped_up"] > 0
     assert r["missed_answers"] > 0.15 * r["ticks"]  # lost or later than one period
     assert set(r["stages_us"]) == {"estimate", "predict", "reference", "control", "mixer", "link"}
     assert r["tracking_rmse_m"] < 0.1  # degraded, not lost: the newest command still takes effect
-    assert r["sitl_period_error_us"]["p50"] is not None and r["sitl_overruns"] >= 0
+    assert r["sitl_period_error_us"]["p50"] is not None and r["vehicle_period_error_us"]["p50"] is not None
     assert plot.stat().st_size > 20_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
 

@@ -32,7 +32,8 @@ def test_a_short_move_peaks_lower_and_a_zero_move_only_turns():
     short = StraightMove([0, 0, 0], [0, 0, 0.2], 1.0, 1.0)
     assert np.abs(short.sample(np.linspace(0, short.duration, 1001)).vel).max() < 0.21
     turn = StraightMove([0, 0, 1], [0, 0, 1], 1.0, 1.0, 0.0, 0.5)
-    assert turn.duration == MIN_MOVE_S
+    assert turn.duration == 2.0  # two ramps, as a short move: a turn in MIN_MOVE_S would need absurd torques
+    assert StraightMove([0, 0, 1], [0, 0, 1], 1.0, 1.0, 0.3).duration == MIN_MOVE_S  # a standstill
     s = turn.sample(np.array([0.0, turn.duration]))
     assert np.allclose(s.pos, [0, 0, 1]) and np.allclose(s.yaw, [0.0, 0.5])
 
