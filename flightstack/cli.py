@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 
 from flightstack import __version__
@@ -168,6 +169,10 @@ def _run(args: argparse.Namespace) -> int:
         rate_hz = args.rate if args.rate is not None else settings.rate_hz
         delay_comp = (args.delay_comp == "on") if args.delay_comp is not None else settings.delay_compensation
         sensor_timeout_s = args.sensor_timeout if args.sensor_timeout is not None else settings.sensor_timeout_s
+        startup_timeout_s = args.startup_timeout if args.startup_timeout is not None else settings.startup_timeout_s
+        for name, value in (("--sensor-timeout", sensor_timeout_s), ("--startup-timeout", startup_timeout_s)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive, got {value:g}")
         flight = config.flight if args.settle is None else dataclasses.replace(config.flight, settle_s=args.settle)
         planner_name = args.planner or settings.planner or "spline"
         host, port = args.sitl.rsplit(":", 1)
@@ -193,9 +198,11 @@ def _run(args: argparse.Namespace) -> int:
         # the flags win over the file, and the parameters start from what is in effect
         effective = dataclasses.replace(config, flight=flight, loop=dataclasses.replace(
             settings, controller=controller_name, rate_hz=rate_hz, delay_compensation=delay_comp,
-            sensor_timeout_s=sensor_timeout_s, planner=planner_name if args.planner else settings.planner))
+            sensor_timeout_s=sensor_timeout_s, startup_timeout_s=startup_timeout_s,
+            planner=planner_name if args.planner else settings.planner))
         ground = _ground_link(args, vehicle, effective)
         loop = VehicleLoop(vehicle, sitl=(host, int(port)), sensor_timeout_s=sensor_timeout_s,
+                           startup_timeout_s=startup_timeout_s,
                            end_s=end_s, log_path=args.log, realtime=args.realtime, verbose=not args.json, rates=rates,
                            end_reason="duration reached" if args.duration is not None else "mission complete",
                            ground=ground)
@@ -287,7 +294,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate [Hz] (default 250)")
     p.add_argument("--delay-comp", choices=("on", "off"), help="one-step delay compensation (default on)")
     p.add_argument("--realtime", action="store_true", help="tick on the monotonic clock (with sitl serve --realtime)")
-    p.add_argument("--sensor-timeout", type=float, metavar="S", help="failsafe after this long (default 2 s)")
+    p.add_argument("--sensor-timeout", type=float, metavar="S",
+                   help="in flight, no sensors for this long is the failsafe (default 2 s)")
+    p.add_argument("--startup-timeout", type=float, metavar="S",
+                   help="wait this long for the simulator's first sensors (default 60 s)")
     p.add_argument("--settle", type=float, metavar="S", help="hover at the end this long (default 3 s)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="end the run after this much flight time (a timing test), wherever the flight is")

@@ -59,6 +59,8 @@ class LoopSettings:
     origin_lon_deg: float = 8.545594
     origin_alt_m: float = 488.0
     """[m] above mean sea level"""
+    startup_timeout_s: float = 60.0
+    """wait this long for the simulator's first sensor sample (a cold start compiles its kernels first)"""
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_NAMES:
@@ -67,7 +69,7 @@ class LoopSettings:
         if self.planner not in PLANNER_NAMES:
             raise ParamError(f"must be one of spline, linear, minsnap or \"\", got {self.planner!r}",
                              field_name="planner")
-        for name in ("rate_hz", "sensor_timeout_s", "gcs_timeout_s"):
+        for name in ("rate_hz", "sensor_timeout_s", "startup_timeout_s", "gcs_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParamError(f"must be positive, got {value!r}", field_name=name)

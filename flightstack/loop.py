@@ -16,7 +16,10 @@ it; a tick with no new sample does nothing. The period error, overruns and compu
 are in the summary.
 
 Failsafe: no sensors for ``sensor_timeout_s`` -> the motors are commanded to stop
-(disarmed), a clear message, exit status 3.
+(disarmed), a clear message, exit status 3. That timer runs only once the sensors have
+started: before the first sample the vehicle waits for the simulator (which may be
+loading or compiling its kernels), says so once ``sensor_timeout_s`` has passed, and gives
+up after ``startup_timeout_s`` with a message that names where it waited, exit status 3.
 
 Onboard log (CSV with a header, ``LOG_COLUMNS``): per tick ``time_usec`` of the sample
 answered, the mode after the tick, the reference position [m] ENU (the measured position
@@ -93,12 +96,15 @@ def _paired(msg, pending: dict):
 
 class VehicleLoop:
     def __init__(self, vehicle: Vehicle, *, sitl: tuple[str, int] = ("127.0.0.1", 4560), port: int = 0,
-                 sensor_timeout_s: float = 2.0, end_s: float | None = None, log_path: str | None = None,
+                 sensor_timeout_s: float = 2.0, startup_timeout_s: float = 60.0, end_s: float | None = None,
+                 log_path: str | None = None,
                  realtime: bool = False, verbose: bool = False, end_reason: str = "mission complete",
                  rates: RateTable | None = None, ground: GroundLink | None = None):
         self.vehicle = vehicle
         self.sitl = sitl
         self.sensor_timeout_s = sensor_timeout_s
+        self.startup_timeout_s = startup_timeout_s
+        """how long to wait for the first sample [s]"""
         self.end_usec = None if end_s is None else round(end_s * 1e6)
         self.end_reason = end_reason
         """what the summary says when the run ends at ``end_s``"""
@@ -119,6 +125,7 @@ class VehicleLoop:
         self._t_usec = 0
         self._started = False
         """the sensors have started (until then the vehicle announces itself with HEARTBEATs)"""
+        self._waiting_said = False
         self.ground = ground
         """the MAVLink services to the ground station (link/ground.py), or None"""
 
@@ -130,6 +137,18 @@ class VehicleLoop:
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
         self.sock.sendto(encode(self.mav, hb), self.sitl)
 
+    def _sensor_timeout_s(self) -> float:
+        """How long the sensors may be silent: the failsafe's timeout once they have started, else the startup's."""
+        return self.sensor_timeout_s if self._started else self.startup_timeout_s
+
+    def _announce(self, waited_s: float) -> None:
+        """Before the first sample: a HEARTBEAT for the sitl, and once the sensor timeout has passed, a line."""
+        self._heartbeat(mavlink.MAV_STATE_STANDBY)
+        if waited_s > self.sensor_timeout_s and not self._waiting_said:
+            self._waiting_said = True
+            print(f"flightstack run: waiting for the simulator's sensors at {self.sitl[0]}:{self.sitl[1]} "
+                  f"(up to {self.startup_timeout_s:g} s, --startup-timeout)", file=sys.stderr, flush=True)
+
     def _next_sample(self, deadline: float, pending: dict):
         """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None."""
         while time.monotonic() < deadline:
@@ -138,7 +157,7 @@ class VehicleLoop:
                 data, _ = self.sock.recvfrom(65536)
             except TimeoutError:
                 if not self._started:
-                    self._heartbeat(mavlink.MAV_STATE_STANDBY)
+                    self._announce(time.monotonic() - self._wall0)
                 continue
             t0 = time.perf_counter_ns()
             for msg in self.mav.parse_buffer(data) or []:
@@ -162,27 +181,27 @@ class VehicleLoop:
 
     def _samples(self, pending: dict, sched):
         """The samples to answer, one per tick: blocking in lockstep, on the scheduler in real time.
-        Yields None once the sensors have been silent for sensor_timeout_s."""
+        Yields None once the sensors have been silent for sensor_timeout_s (startup_timeout_s before the first)."""
         last = time.monotonic()
         while True:
             if not self.realtime:
-                yield self._next_sample(time.monotonic() + self.sensor_timeout_s, pending)
+                yield self._next_sample(time.monotonic() + self._sensor_timeout_s(), pending)
                 continue
             sched.wait()
             m = self._newest_sample(pending)
             if m is not None:
                 last = time.monotonic()
                 yield m
-            elif time.monotonic() - last > self.sensor_timeout_s:
+            elif time.monotonic() - last > self._sensor_timeout_s():
                 yield None
             elif not self._started and sched.k % 50 == 0:
-                self._heartbeat(mavlink.MAV_STATE_STANDBY)
+                self._announce(time.monotonic() - self._wall0)
 
     def run(self) -> RunSummary:
         p = self.vehicle.pipeline
         pending: dict = {}
         errors, compute = [], []
-        wall0 = time.monotonic()
+        wall0 = self._wall0 = time.monotonic()
         self._heartbeat(mavlink.MAV_STATE_STANDBY)
         sched = DeadlineScheduler(p.controller.rate_hz) if self.realtime else None
         stages = p.stage_times = StageTimes()
@@ -209,7 +228,9 @@ class VehicleLoop:
                 self.sock.sendto(encode(self.mav, actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
                                                                    lockstep=True)), self.sitl)
                 status, reason = EXIT_SENSOR_LOSS, (
-                    f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped")
+                    f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped" if self._started else
+                    f"no sensors from the simulator at {self.sitl[0]}:{self.sitl[1]} within "
+                    f"{self.startup_timeout_s:g} s: is `sitl serve` running on that port? Motors stopped")
                 self.events.append((t_usec, reason))
                 print(f"flightstack run: {reason}", file=sys.stderr, flush=True)
                 break

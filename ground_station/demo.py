@@ -15,8 +15,11 @@ and the logs of the two processes (``sitl.log``, ``vehicle.log``, ``truth.csv``,
 
 from __future__ import annotations
 
+import _thread
+import signal
 import subprocess
 import sys
+import threading
 from datetime import datetime
 from pathlib import Path
 
@@ -49,8 +52,55 @@ def demo_mission() -> list[MissionItem]:
     return items
 
 
+class ChildEnded(Exception):
+    """A program of the demo ended during the flight (raised in the main thread by ``_Watch``)."""
+
+
+def _child_ended(_signum, _frame):
+    raise ChildEnded
+
+
+class _Watch:
+    """Notices at once when a child process ends during the flight and stops the flight: it raises
+    ``ChildEnded`` in the main thread, wherever the flight waits (through a SIGUSR1 handler of its own,
+    installed while it watches; a plain interrupt would do nothing where SIGINT is ignored, as in a
+    background job)."""
+
+    def __init__(self, procs: dict[str, tuple[subprocess.Popen, Path]]):
+        self.procs = procs
+        self.ended: tuple[str, int, Path] | None = None
+        """(which program, its exit status, its log) once one has ended"""
+        self._stop = threading.Event()
+        self._previous = signal.signal(signal.SIGUSR1, _child_ended)
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.1):
+            for name, (proc, log) in self.procs.items():
+                if proc.poll() is not None:
+                    self.ended = (name, proc.returncode, log)
+                    _thread.interrupt_main(signal.SIGUSR1)
+                    return
+
+    def stop(self) -> None:
+        """Stop watching (again: nothing)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        signal.signal(signal.SIGUSR1, self._previous)
+
+    def report(self) -> str:
+        from sitl.processes import last_lines
+
+        name, code, log = self.ended
+        return (f"gcs demo: {name} exited with status {code} during the flight; the last lines of {log}:\n"
+                f"{last_lines(log.read_text(errors='replace'))}")
+
+
 def run_demo(out: Path | None = None) -> int:
-    from sitl.processes import free_port, lockstep_cpu, stop_processes
+    from sitl.processes import STARTUP_S, free_port, lockstep_cpu, stop_processes, wait_until_ready
 
     out = out if out is not None else Path(f"demo-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
@@ -63,12 +113,16 @@ def run_demo(out: Path | None = None) -> int:
     print(f"gcs demo: the thesis's spiral from the ground, through sitl, flightstack and gcs on loopback; "
           f"everything goes to {out}/", file=sys.stderr, flush=True)
     procs: list[subprocess.Popen] = []
-    with open(out / "sitl.log", "w") as sitl_log, open(out / "vehicle.log", "w") as vehicle_log:
+    watch = None
+    sitl_path, vehicle_path = out / "sitl.log", out / "vehicle.log"
+    with open(sitl_path, "w") as sitl_log, open(vehicle_path, "w") as vehicle_log:
         try:
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "sitl.cli", "serve", "--port", str(sitl_port), "--timeout", "60", "--cpu", cpu,
                  "--start", f"{start.x_value},{start.y_value},0", "--log", str(out / "truth.csv")],
                 stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True))
+            wait_until_ready(procs[0], sitl_path, "sitl serve", STARTUP_S,
+                             echo=lambda line: print(f"gcs demo: {line}", file=sys.stderr, flush=True))
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}",
                  "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
@@ -76,20 +130,29 @@ def run_demo(out: Path | None = None) -> int:
             from ground_station.cli import EXIT_INTERRUPTED
             from ground_station.cli import main as gcs
 
+            watch = _Watch({"sitl serve": (procs[0], sitl_path), "flightstack run": (procs[1], vehicle_path)})
             status = gcs(["--link", f"udpin:127.0.0.1:{gcs_port}", "fly", str(mission), "--log",
                           str(out / "flight.tlog")])
+            watch.stop()
             if status == EXIT_INTERRUPTED:  # gcs took the Ctrl-C itself
                 raise KeyboardInterrupt
             if status != 0:
-                print(f"gcs demo: the flight failed; see {out / 'vehicle.log'} and {out / 'sitl.log'}",
-                      file=sys.stderr)
+                print(f"gcs demo: the flight failed; see {vehicle_path} and {sitl_path}", file=sys.stderr)
                 return status
             status = gcs(["plot", str(out / "flight.tlog"), "--out", str(out / "flight")])
             gcs(["log", str(out / "flight.tlog")])
+        except RuntimeError as exc:  # the simulator did not start
+            print(f"gcs demo: {exc}", file=sys.stderr)
+            return 1
+        except ChildEnded:
+            print(f"\n{watch.report()}", file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             print("\ngcs demo: stopped; stopping sitl and flightstack", file=sys.stderr)
             return 130
         finally:
+            if watch is not None:
+                watch.stop()
             stop_processes(procs)
     print(f"gcs demo: done; the mission, the telemetry log, the figures and the process logs are in {out.resolve()}")
     return status

@@ -21,10 +21,32 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 from flightstack.config import vehicle_params
 from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
+
+
+COMPILING = "compiling the plant's kernels, first run only"
+"""the first line of a command that finds numba's cache empty (a new install, or the plant's source changed)"""
+
+
+def prepare_kernels(prog: str) -> None:
+    """Load the plant's compiled kernels, or compile them with a line that says so and how long it took.
+
+    Run before anything waits on the plant (``sitl serve`` opens its port only after this),
+    so that a cold cache costs startup time, never a sensor timeout."""
+    from sitl.physics import kernels_cached, warm_up
+
+    if kernels_cached() is False:
+        print(f"{prog}: {COMPILING} ...", file=sys.stderr, flush=True)
+        t0 = time.monotonic()
+        warm_up()
+        print(f"{prog}: compiled the plant's kernels in {time.monotonic() - t0:.1f} s; later runs load them "
+              "from numba's cache", file=sys.stderr, flush=True)
+    else:
+        warm_up()
 
 
 def _openloop(args: argparse.Namespace) -> int:
@@ -38,6 +60,8 @@ def _openloop(args: argparse.Namespace) -> int:
         return 2
     from flightstack.model.flatness import FlatnessMap
     from sitl.openloop import fly_open_loop
+
+    prepare_kernels("sitl openloop")
 
     trajectory = Sinusoid(duration=args.duration)
     flatness = FlatnessMap(params, torque_model=args.torque_model)
@@ -94,6 +118,7 @@ def _run(args: argparse.Namespace) -> int:
     except (ParamError, ValueError) as exc:
         return fail(str(exc))
 
+    prepare_kernels("sitl run")
     result = run_closed_loop(
         args.controller, planned.trajectory, params, rate_hz=args.rate, mass_scale=args.mass_scale,
         inertia_scale=args.inertia_scale, noise=SensorNoise() if args.noise == "on" else SensorNoise.off(),
@@ -144,6 +169,7 @@ def _serve(args: argparse.Namespace) -> int:
     from flightstack.process import pin_to_cpu, stop_on_signals
     from flightstack.trajectory.yaw import initial_yaw
     from sitl.impairment import LinkImpairment
+    from sitl.processes import READY
     from sitl.server import SitlServer
     from sitl.world import World
 
@@ -161,6 +187,7 @@ def _serve(args: argparse.Namespace) -> int:
             start, yaw = wps.positions[0], initial_yaw(wps.yaws)
         if not (args.rate > 0 and args.timeout > 0 and args.mass_scale > 0 and args.inertia_scale > 0):
             raise ValueError("--rate, --timeout, --mass-scale and --inertia-scale must be positive")
+        prepare_kernels("sitl serve")  # before the port opens: a vehicle waiting on it never sees a compile
         world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
                       noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed,
                       airborne=args.airborne)
@@ -175,7 +202,7 @@ def _serve(args: argparse.Namespace) -> int:
     stop_on_signals()
     try:
         mode = "real time" if args.realtime else "lockstep"
-        print(f"sitl serve: {mode} on 127.0.0.1:{server.port} at {args.rate:g} Hz, waiting for the vehicle",
+        print(f"sitl serve: {mode} on 127.0.0.1:{server.port} at {args.rate:g} Hz, {READY}",
               file=sys.stderr, flush=True)
         stats = server.serve()
     except KeyboardInterrupt as exc:
@@ -201,20 +228,21 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def lockstep_flight(scenario: str, controller: str, extra: list[str] | None = None,
-                    timeout_s: float = 600.0, airborne: bool = False) -> tuple[dict, str]:
+                    timeout_s: float = 600.0, airborne: bool = False, echo=None) -> tuple[dict, str]:
     """Fly ``scenario`` from the ground (or ``airborne``, from a hover at its first waypoint)
     with ``sitl serve`` and ``flightstack run`` in lockstep.
 
-    Returns (the vehicle's JSON summary, the sitl's last line)."""
-    from sitl.processes import fly_both, lockstep_cpu
+    Returns (the vehicle's JSON summary, the sitl's last line); ``echo(line)`` gets the sitl's compile lines."""
+    from sitl.processes import fly_both, last_lines, lockstep_cpu
 
     start = ["--airborne"] if airborne else []
     cpu = ["--cpu", str(lockstep_cpu())]  # the two take turns: one CPU hands over fastest
     done = fly_both(["--scenario", scenario, *start, *cpu], ["--scenario", scenario, "--controller", controller,
                                                              "--autostart", "--json", *start, *cpu, *(extra or [])],
-                    timeout_s)
+                    timeout_s, echo=echo)
     if done.vehicle_code not in (0, 3) or not done.vehicle_out.strip():
-        raise RuntimeError(f"the vehicle failed: {done.vehicle_err.strip()}")
+        raise RuntimeError(f"the vehicle failed (status {done.vehicle_code}):\n{last_lines(done.vehicle_err)}\n"
+                           f"  sitl serve (status {done.sitl_code}):\n{last_lines(done.sitl_err)}")
     lines = [ln for ln in done.sitl_err.strip().splitlines() if ln]
     return json.loads(done.vehicle_out), lines[-1] if lines else ""
 
@@ -223,7 +251,8 @@ def _demo(args: argparse.Namespace) -> int:
     print(f"sitl demo: {args.scenario} with {args.controller}: sitl serve and flightstack run in lockstep "
           "over MAVLink HIL on loopback ...", file=sys.stderr, flush=True)
     try:
-        summary, sitl_line = lockstep_flight(args.scenario, args.controller)
+        summary, sitl_line = lockstep_flight(args.scenario, args.controller,
+                                             echo=lambda line: print(line, file=sys.stderr, flush=True))
     except (RuntimeError, OSError, ValueError) as exc:
         print(f"sitl demo: {exc}", file=sys.stderr)
         return 1

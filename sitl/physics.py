@@ -323,9 +323,28 @@ def advance(x, aux, cmd_in, dt, consts, f_ext):
     return OK
 
 
-def warm_up() -> None:
-    """Compile or load the cached machine code now, so the first real step is not slow."""
+def _warm_up_arguments() -> tuple:
+    """Arguments of :func:`advance` with the types the plant passes (a resting vehicle, 1 ms)."""
     x = np.zeros(STATE_SIZE)
     x[6] = 1.0
-    consts = np.ones(CONST_SIZE)
-    advance(x, np.zeros(AUX_SIZE), np.zeros(4), 1e-3, consts, np.zeros(3))
+    return x, np.zeros(AUX_SIZE), np.zeros(4), 1e-3, np.ones(CONST_SIZE), np.zeros(3)
+
+
+def kernels_cached() -> bool | None:
+    """Whether numba's on-disk cache holds the plant's machine code for this source and CPU, so that
+    :func:`warm_up` loads it in well under a second instead of compiling for several seconds.
+
+    None when this numba cannot tell (the check reads the dispatcher's cache, which is not
+    public API); the caller then says neither."""
+    try:
+        from numba import typeof
+
+        signature = tuple(typeof(a) for a in _warm_up_arguments())
+        return advance._cache.load_overload(signature, advance.targetctx) is not None
+    except Exception:  # noqa: BLE001 - any change of numba's internals means "cannot tell"
+        return None
+
+
+def warm_up() -> None:
+    """Compile or load the cached machine code now, so the first real step is not slow."""
+    advance(*_warm_up_arguments())

@@ -29,7 +29,8 @@ check, the telemetry rates and the failsafe settings at once.
 **Not parameters.** The local frame's origin (``LoopSettings.origin_*``): a float32 carries a
 latitude to about half a metre only, the frame is fixed once the vehicle runs, and MAVLink
 sets it with SET_GPS_GLOBAL_ORIGIN, not with a parameter (``EXCLUDED_FIELDS``); the store
-keeps the configuration's.
+keeps the configuration's. The startup timeout (``LoopSettings.startup_timeout_s``) is spent before the
+vehicle's first tick, before a ground station could change it.
 
 **Weights.** The four controllers take different weights, so all four sets are parameters,
 each with the controller's prefix (``SUCC_`` successive, ``LQG_`` lqg, ``FBL_`` feedback_lin,
@@ -199,7 +200,8 @@ SECTION_SETTINGS = MappingProxyType({
     "loop": LoopSettings, "flight": FlightSettings, "telemetry": TelemetryRates, "failsafe": LoopSettings,
 })
 """the settings dataclass of each section but "weights" (whose values are controller keywords)"""
-EXCLUDED_FIELDS = MappingProxyType({LoopSettings: ("origin_lat_deg", "origin_lon_deg", "origin_alt_m")})
+EXCLUDED_FIELDS = MappingProxyType({LoopSettings: ("origin_lat_deg", "origin_lon_deg", "origin_alt_m",
+                                                   "startup_timeout_s")})
 """settings fields that are not parameters (see the module docstring)"""
 EXCLUDED_KEYWORDS = MappingProxyType({"lqg": ("noise", "process_noise")})
 """controller keywords that are not parameters (objects, not weights)"""

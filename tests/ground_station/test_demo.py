@@ -1,6 +1,7 @@
 """``gcs demo``, the README's first command: the three programs fly the spiral and leave their files; Ctrl-C
 stops all three."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -39,15 +40,19 @@ def wait_for(path, text: str, timeout_s: float) -> bool:
 
 
 @pytest.mark.timeout(300)
-def test_the_demo_flies_the_spiral_and_leaves_the_log_and_the_figures(tmp_path):
+def test_the_demo_flies_the_spiral_from_a_cold_start_and_leaves_the_log_and_the_figures(tmp_path):
+    """As a new user's first run: numba's cache is empty, so the plant's kernels compile first."""
     out = tmp_path / "demo"
+    cold = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-numba-cache")}
     proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=cold)
     try:
         stdout, stderr = proc.communicate(timeout=280)
     finally:
         stop_tree(proc)
     assert proc.returncode == 0, stderr[-2000:]
+    assert "gcs demo: sitl serve: compiling the plant's kernels, first run only" in stderr
+    assert any((tmp_path / "empty-numba-cache").rglob("*.nbi"))  # and left them for the next run
     names = {p.name for p in out.iterdir()}
     assert {"demo.waypoints", "flight.tlog", "flight_path_3d.png", "flight_position_error.png",
             "flight_rotor_speeds.png", "sitl.log", "vehicle.log"} <= names
@@ -73,3 +78,24 @@ def test_ctrl_c_stops_all_three_cleanly(tmp_path):
     assert proc.returncode == 130 and "stopped" in err and "Traceback" not in err
     time.sleep(0.5)
     assert not any(alive(k) for k in kids)
+
+
+@pytest.mark.timeout(120)
+def test_a_program_that_dies_in_flight_is_reported_at_once_with_its_last_lines(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(tmp_path / "d")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)  # in flight
+        sitl = [k for k in children_of(proc.pid) if "sitl.cli" in open(f"/proc/{k}/cmdline").read()]
+        assert len(sitl) == 1
+        os.kill(sitl[0], signal.SIGKILL)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=30)
+        noticed_s = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            stop_tree(proc)
+    assert proc.returncode == 1 and "Traceback" not in err
+    assert "gcs demo: sitl serve exited with status -9 during the flight; the last lines of" in err
+    assert "sitl serve: lockstep on 127.0.0.1:" in err  # its log's last lines
+    assert noticed_s < 10  # not the ground station's 30 s heartbeat wait, nor a command's retries

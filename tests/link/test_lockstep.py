@@ -235,3 +235,51 @@ def test_the_controller_and_the_flight_settings_come_from_the_config_file_and_fl
     summary = json.loads(out)
     assert summary["controller"] == "geometric" and summary["delay_compensation"] is True
     assert summary["flown_s"] == pytest.approx(3.5, abs=0.01)  # 3 s of mission and the file's 0.5 s of hover
+
+
+def test_before_the_first_sample_the_vehicle_waits_for_the_simulator_beyond_its_sensor_timeout(tmp_path, hop):
+    """A simulator that comes up later than the sensor-loss timeout (a cold start compiling its kernels) is waited
+    for, with a line that says so; the flight then flies as usual."""
+    port, log = free_port(), tmp_path / "truth.csv"
+    vehicle = fly(port, hop, "--sensor-timeout", "1", "--json")
+    sitl = None
+    try:
+        time.sleep(2.5)  # longer than the sensor timeout
+        assert vehicle.poll() is None, vehicle.communicate()[1]
+        sitl = serve(port, hop, log)
+        v_out, v_err, s_err = finish(vehicle, sitl)
+    finally:
+        stop(*(p for p in (vehicle, sitl) if p is not None))
+    assert vehicle.returncode == 0, v_err
+    assert f"waiting for the simulator's sensors at 127.0.0.1:{port}" in v_err
+    assert json.loads(v_out)["reason"] == "landed and disarmed"
+
+
+def test_a_simulator_that_never_comes_is_given_up_after_the_startup_timeout(hop):
+    port = free_port()
+    vehicle = fly(port, hop, "--sensor-timeout", "0.5", "--startup-timeout", "2")
+    t0 = time.monotonic()
+    try:
+        _, err = vehicle.communicate(timeout=30)
+    finally:
+        stop(vehicle)
+    waited_s = time.monotonic() - t0
+    assert vehicle.returncode == 3 and "Traceback" not in err
+    assert f"no sensors from the simulator at 127.0.0.1:{port} within 2 s" in err and "sitl serve" in err
+    assert waited_s > 2.0  # it waited the startup timeout, not the sensor timeout
+
+
+@pytest.mark.parametrize("flag", ["--startup-timeout", "--sensor-timeout"])
+def test_a_timeout_that_is_not_positive_is_refused(hop, flag):
+    vehicle = fly(free_port(), hop, flag, "0")
+    _, err = vehicle.communicate(timeout=30)
+    assert vehicle.returncode == 2 and f"{flag} must be positive" in err
+
+
+def test_fly_both_reports_a_simulator_that_exits_before_it_is_ready_at_once():
+    from sitl.processes import fly_both
+
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match=r"sitl serve exited with status 2 before it was ready:(.|\n)*--rate"):
+        fly_both(["--rate", "-1"], ["--scenario", "spiral", "--autostart"], timeout_s=60)
+    assert time.monotonic() - t0 < 20  # not the vehicle's startup timeout, nor the flight's

@@ -84,7 +84,8 @@ def test_every_settings_field_has_exactly_one_parameter(table):
         assert len(mapped(cls, table)) == len(set(mapped(cls, table))), cls.__name__
     assert dict(SECTION_SETTINGS) == {"loop": LoopSettings, "flight": FlightSettings, "telemetry": TelemetryRates,
                                       "failsafe": LoopSettings}
-    assert dict(EXCLUDED_FIELDS) == {LoopSettings: ("origin_lat_deg", "origin_lon_deg", "origin_alt_m")}
+    assert dict(EXCLUDED_FIELDS) == {LoopSettings: ("origin_lat_deg", "origin_lon_deg", "origin_alt_m",
+                                                    "startup_timeout_s")}
     assert [p.field for p in table if p.section == "failsafe"] == ["gcs_action", "gcs_timeout_s"]
     assert {p.section for p in table} == {"loop", "flight", "telemetry", "weights", "failsafe"}
 
