@@ -77,13 +77,14 @@ class SplinePath:
         self.knot_lengths = self.arc_length(self.knots)
         self.slowest_parameters = self._local_minima_of_speed()
         speeds = np.linalg.norm(self._derivs[0](self.slowest_parameters), axis=1)
-        if speeds.min() < MIN_PARAMETRIC_SPEED:
-            rho = self.slowest_parameters[np.argmin(speeds)]
-            near = int(np.argmin(np.abs(self.knots - rho))) + 1
+        cusps = speeds < MIN_PARAMETRIC_SPEED
+        if np.any(cusps):  # name every one: which of two equal cusps is slower is a rounding tie
+            near = sorted({int(np.argmin(np.abs(self.knots - rho))) + 1 for rho in self.slowest_parameters[cusps]})
+            names = ", ".join(map(str, near[:-1])) + (" and " if len(near) > 1 else "") + str(near[-1])
             raise ValueError(
-                f"the spline through these waypoints almost stops and turns back near waypoint {near} "
-                f"(|d sp / d rho| = {speeds.min():.2g}): add or move waypoints there, or use the linear "
-                "or minsnap planner"
+                f"the spline through these waypoints almost stops and turns back near waypoint{'s' * (len(near) > 1)} "
+                f"{names} (|d sp / d rho| down to {speeds.min():.2g}): add or move waypoints there, or use the "
+                "linear or minsnap planner"
             )
 
     def _local_minima_of_speed(self) -> np.ndarray:

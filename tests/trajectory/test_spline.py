@@ -115,6 +115,9 @@ def test_through_two_waypoints_the_path_is_their_line(degree):
     assert np.all(np.diff(pos[:, 0]) > 0) and not np.any(higher)
 
 
-def test_a_cusp_is_found_between_samples_and_refused():
-    with pytest.raises(ValueError, match="almost stops and turns back near waypoint 2"):
+def test_every_cusp_is_found_between_samples_and_named():
+    # there and back twice: two cusps of the same depth (which one is slower is a rounding tie)
+    with pytest.raises(ValueError, match=r"almost stops and turns back near waypoints 2 and 3 "):
         SplinePath([[0, 0, 1], [5, 0, 1], [0, 0, 1], [5, 0, 1]])
+    with pytest.raises(ValueError, match=r"turns back near waypoint 2 "):  # one cusp, named alone
+        SplinePath([[0, 0, 1], [5, 0, 1], [0, 0, 1]])
