@@ -172,8 +172,7 @@ class MinimumSnap:
         k = np.arange(band.shape[0])[:, None]
         j = np.arange(band.shape[1])[None, :]
         scaled = band * scale[None, :] * scale[np.minimum(j + k, band.shape[1] - 1)]
-        y = scipy.linalg.solveh_banded(scaled, scale[:, None] * rhs, lower=True)
-        d[free] = scale[:, None] * y
+        d[free] = scale[:, None] * _solve_symmetric_banded(scaled, scale[:, None] * rhs)
         return d.reshape(m, N_ORDERS, 3)
 
     def sample(self, t: float | np.ndarray) -> FlatSample:
@@ -221,6 +220,25 @@ class MinimumSnap:
 
 ALLOCATION_RANGE = 1e3
 """the allocation moves each segment's share of the time by at most this factor either way"""
+
+
+def _solve_symmetric_banded(lower_band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve R y = rhs for a symmetric positive definite banded R given by its lower band.
+
+    Cholesky first. Between a very short and a very long segment (as the time allocation's
+    search may try) R is positive definite in exact arithmetic but so ill-conditioned
+    (condition numbers of 1e16 were seen) that rounding can make a leading minor negative;
+    whether it does depends on the LAPACK build (scipy 1.17's did where 1.16's did not).
+    Then banded LU with partial pivoting solves the same system."""
+    try:
+        return scipy.linalg.solveh_banded(lower_band, rhs, lower=True)
+    except np.linalg.LinAlgError:
+        k, n = lower_band.shape[0] - 1, lower_band.shape[1]
+        full = np.zeros((2 * k + 1, n))  # solve_banded's layout: full[k + i - j, j] = R[i, j]
+        for offset in range(k + 1):
+            full[k + offset, : n - offset] = lower_band[offset, : n - offset]  # below the diagonal
+            full[k - offset, offset:] = lower_band[offset, : n - offset]  # its mirror above
+        return scipy.linalg.solve_banded((k, k), full, rhs)
 
 
 def allocate_times(waypoints, total_time_s: float, initial=None) -> np.ndarray:

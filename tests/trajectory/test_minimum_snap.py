@@ -299,3 +299,21 @@ def test_allocated_times_sum_to_the_total_and_lower_the_cost():
     # stationary on the simplex: the gradient is the same for every segment (a Lagrange multiplier)
     g = optimal.snap_cost_gradient()
     assert np.ptp(g) < 1e-3 * np.abs(g).max()
+
+
+def test_the_lu_fallback_solves_the_same_system_as_cholesky(monkeypatch):
+    """Rounding can make the near-singular R_PP of extreme segment-time ratios fail Cholesky on one LAPACK build
+    and not another; the fallback must give the same optimum wherever Cholesky works."""
+    import scipy.linalg
+
+    pts = [[0, 0, 1], [2, 0, 1], [2, 3, 2], [-1, 4, 1], [0, 0, 3], [1, 1, 1]]
+    times = [1.0, 1.7, 0.6, 2.2, 1.1]
+    expected = MinimumSnap(pts, times).sample(np.linspace(0, sum(times), 101))
+
+    def indefinite(*_args, **_kwargs):
+        raise np.linalg.LinAlgError("6th leading minor not positive definite")
+
+    monkeypatch.setattr(scipy.linalg, "solveh_banded", indefinite)
+    got = MinimumSnap(pts, times).sample(np.linspace(0, sum(times), 101))
+    for name in ("pos", "vel", "acc", "jerk", "snap"):
+        assert np.allclose(getattr(got, name), getattr(expected, name), rtol=1e-9, atol=1e-9), name
