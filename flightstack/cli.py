@@ -159,6 +159,10 @@ def _run(args: argparse.Namespace) -> int:
         print("flightstack run: a mission is flown with --autostart; with a ground station, upload it "
               "(gcs mission upload FILE) instead", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if not source and (args.speed is not None or args.time is not None):
+        print("flightstack run: --speed and --time set how the --mission or --scenario of --autostart is flown; "
+              "a mission from a ground station sets its speed with DO_CHANGE_SPEED items", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         if args.cpu is not None:
             pin_to_cpu(args.cpu)
@@ -288,8 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
                    help="default: the config's, else the scenario's own, else spline")
     req = p.add_mutually_exclusive_group()
-    req.add_argument("--speed", type=float, metavar="V")
-    req.add_argument("--time", type=float, metavar="T")
+    req.add_argument("--speed", type=float, metavar="V",
+                     help="with --autostart: fly the mission at this speed [m/s] (as flightstack plan --speed)")
+    req.add_argument("--time", type=float, metavar="T", help="with --autostart: in this total time [s]")
     p.add_argument("--sitl", default="127.0.0.1:4560", metavar="HOST:PORT", help="where sitl serve listens")
     p.add_argument("--rate", type=float, metavar="HZ", help="control rate [Hz] (default 250)")
     p.add_argument("--delay-comp", choices=("on", "off"), help="one-step delay compensation (default on)")

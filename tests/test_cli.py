@@ -143,3 +143,10 @@ def test_sitl_demo_flies_through_both_processes():
 def test_a_cpu_the_process_may_not_use_is_refused_by_name(program):
     proc = run(*program, "--cpu", "4096")
     assert proc.returncode == 2 and "--cpu 4096" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("flag", [["--speed", "3"], ["--time", "20"]])
+def test_a_speed_or_time_that_would_be_ignored_is_refused(flag):
+    """Waiting for a ground station, the vehicle has no mission of its own to fly at that speed or time."""
+    proc = run("flightstack.cli", "run", *flag)
+    assert proc.returncode == 2 and "DO_CHANGE_SPEED" in proc.stderr and "Traceback" not in proc.stderr
