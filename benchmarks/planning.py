@@ -4,6 +4,12 @@ For each scenario and planner: the fastest feasible plan (or the thesis's reques
 figures, and its worst utilization re-checked on a grid ten times finer than the plan's
 own check (1 ms), which measures what the check's grid can miss. Thesis vehicle, default
 limits (tilt 45 degrees, rotor band [0.1, 0.9] omega_max).
+
+The ``legs`` planner also flies lawnmower surveys (``lawnmower``): ``survey`` is issue 12's
+10 x 10 grid (rows along x, 2 m apart, altitudes 3, 4, 5 m in turn, 383 m of straight
+legs), ``lawn10`` and ``lawn1000`` the same pattern with 1 and 100 rows, for the planning
+time against the number of waypoints (the best of three runs; ``lawn1000`` is not
+re-checked at 1 ms, a check of 1.4 million samples).
 """
 
 from __future__ import annotations
@@ -32,19 +38,49 @@ CASES = [
     ("linear63", "linear", {"time_s": 40.0}),
     ("linear63", "spline", {}),
     ("linear63", "minsnap", {}),
+    ("spiral", "legs", {"speed_m_s": 4.0}),
+    ("linear63", "legs", {"speed_m_s": 5.0}),
+    ("survey", "legs", {"speed_m_s": 5.0, "radius_m": 2.0}),
+    ("survey", "legs", {"speed_m_s": 5.0, "radius_m": 0.3}),
+    ("survey", "legs", {"speed_m_s": 2.0, "radius_m": 2.0}),
+    ("lawn10", "legs", {"speed_m_s": 5.0, "radius_m": 2.0}),
+    ("lawn1000", "legs", {"speed_m_s": 5.0, "radius_m": 2.0}),
 ]
+SURVEY_ROWS = {"lawn10": 1, "survey": 10, "lawn1000": 100}
+"""the lawnmower scenarios: rows of 10 waypoints"""
+FINE_CHECK_MAX_S = 500.0
+"""plans longer than this [s] are not re-checked on the 1 ms grid"""
+
+
+def lawnmower(rows: int, cols: int = 10, spacing_m: float = 2.0) -> np.ndarray:
+    """Rows along x flown the same way, ``spacing_m`` apart in x and y, altitudes 3, 4, 5 m in turn."""
+    return np.array([(spacing_m * c, spacing_m * r, 3.0 + (r * cols + c) % 3)
+                     for r in range(rows) for c in range(cols)])
+
+
+def waypoints(scenario: str) -> np.ndarray:
+    if scenario in SURVEY_ROWS:
+        return lawnmower(SURVEY_ROWS[scenario])
+    return load_scenario(scenario)[1].positions
 
 
 def run_case(scenario: str, planner: str, request: dict, params: VehicleParams) -> dict:
-    pts = load_scenario(scenario)[1].positions
-    t0 = time.perf_counter()
-    try:
-        result = plan(planner, pts, params, **request)
-    except InfeasibleRequest as exc:
-        return {"scenario": scenario, "planner": planner, "request": request, "refused": str(exc)}
-    seconds = time.perf_counter() - t0
+    pts = waypoints(scenario)
+    args = {k: v for k, v in request.items() if k != "radius_m"}
+    if "radius_m" in request:
+        args["radii_m"] = np.full(len(pts), request["radius_m"])
+    runs = []
+    for _ in range(3 if planner == "legs" else 1):  # fast enough for the best of three
+        t0 = time.perf_counter()
+        try:
+            result = plan(planner, pts, params, **args)
+        except InfeasibleRequest as exc:
+            return {"scenario": scenario, "planner": planner, "request": request, "refused": str(exc)}
+        runs.append(time.perf_counter() - t0)
+    seconds = min(runs)
     r = result.report
-    fine = FeasibilityChecker(params, Limits(grid_s=0.001)).check(result.trajectory)
+    fine = (FeasibilityChecker(params, Limits(grid_s=0.001)).check(result.trajectory)
+            if result.trajectory.duration <= FINE_CHECK_MAX_S else None)
     return {
         "scenario": scenario,
         "planner": planner + (" (cubic)" if request.get("cubic") else ""),
@@ -53,7 +89,9 @@ def run_case(scenario: str, planner: str, request: dict, params: VehicleParams) 
         **r.summary(),
         "binding": r.worst.describe(),
         "utilization": r.worst.utilization,
-        "utilization_1ms_grid": fine.worst.utilization,
+        "utilization_1ms_grid": fine.worst.utilization if fine is not None else float("nan"),
+        "waypoints": len(pts),
+        "straight_m": float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()),
     }
 
 
@@ -77,16 +115,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(rows, indent=2, default=float))
         return 0
-    head = (f"{'scenario':<9} {'planner':<15} {'request':<12} {'T [s]':>7} {'L [m]':>7} {'v^ [m/s]':>8} "
+    head = (f"{'scenario':<9} {'planner':<15} {'request':<18} {'T [s]':>7} {'L [m]':>7} {'v^ [m/s]':>8} "
             f"{'a^ [m/s2]':>9} {'tilt^':>6} {'rotor [rad/s]':>13} {'feas':>5} {'u':>6} {'u 1ms':>6} {'plan':>6}")
     print(head)
     print("-" * len(head))
     for row in rows:
         req = ",".join(f"{k.split('_')[0]}={v:g}" for k, v in row["request"].items()) or "fastest"
         if "refused" in row:
-            print(f"{row['scenario']:<9} {row['planner']:<15} {req:<12} refused: {row['refused']}")
+            print(f"{row['scenario']:<9} {row['planner']:<15} {req:<18} refused: {row['refused']}")
             continue
-        print(f"{row['scenario']:<9} {row['planner']:<15} {req:<12} {row['duration_s']:>7.2f} {row['length_m']:>7.2f} "
+        print(f"{row['scenario']:<9} {row['planner']:<15} {req:<18} {row['duration_s']:>7.2f} {row['length_m']:>7.2f} "
               f"{row['peak_speed_m_s']:>8.2f} {row['peak_accel_m_s2']:>9.2f} {row['peak_tilt_deg']:>6.1f} "
               f"{row['rotor_speed_min_rad_s']:>6.0f}..{row['rotor_speed_max_rad_s']:<5.0f} "
               f"{'yes' if row['feasible'] else 'NO':>5} {row['utilization']:>6.4f} {row['utilization_1ms_grid']:>6.4f} "
@@ -99,6 +137,17 @@ def main(argv: list[str] | None = None) -> int:
     ms = next(r for r in rows if r["scenario"] == "linear63" and r["planner"] == "minsnap")
     print(f"\nlinear63: minimum snap {ms['duration_s']:.2f} s against piecewise-linear {lin['duration_s']:.2f} s: "
           f"{100 * (1 - ms['duration_s'] / lin['duration_s']):.0f}% faster")
+    for row in rows:
+        if row["scenario"] == "survey" and "refused" not in row:
+            speed, radius = row["request"]["speed_m_s"], row["request"]["radius_m"]
+            straight_s = row["straight_m"] / speed
+            print(f"survey (10 x 10, {row['straight_m']:.0f} m of straight legs) at {speed:g} m/s, "
+                  f"radius {radius:g} m: {row['duration_s']:.1f} s, {row['duration_s'] / straight_s:.2f} times the "
+                  f"straight-leg time {straight_s:.1f} s")
+    lawns = sorted((r for r in rows if r["scenario"] in SURVEY_ROWS and r["request"].get("radius_m") == 2.0
+                    and r["request"].get("speed_m_s") == 5.0), key=lambda r: r["waypoints"])
+    print("legs planning time (best of 3), lawnmower at 5 m/s, radius 2 m: "
+          + ", ".join(f"{r['waypoints']} waypoints {r['plan_s']:.3f} s" for r in lawns))
     return 0
 
 

@@ -1,7 +1,7 @@
 """``flightstack`` command line: the vehicle's tools. Subcommands grow with the stack.
 
     flightstack params [--config FILE] [--json] [--toml]
-    flightstack plan WAYPOINTS [--planner spline|linear|minsnap] [--time T | --speed V] [--cubic]
+    flightstack plan WAYPOINTS [--planner spline|linear|minsnap|legs] [--time T | --speed V] [--cubic]
                      [--home LAT,LON,ALT] [--tilt-max DEG] [--rotor-margin F] [--config FILE]
                      [--json] [--plot FILE.png]
 
@@ -22,7 +22,7 @@ import math
 import sys
 
 from flightstack import __version__
-from flightstack.config import CONTROLLER_NAMES, Config, config_toml, load_config, vehicle_params
+from flightstack.config import CONTROLLER_NAMES, PLANNER_NAMES, Config, config_toml, load_config, vehicle_params
 from flightstack.params import ParamError, VehicleParams, field_info
 
 EXIT_INFEASIBLE = 1
@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan a trajectory through waypoints and check it against the vehicle's limits")
     p.add_argument("waypoints", metavar="WAYPOINTS",
                    help="a QGC WPL 110 file, or a scenario name: spiral, linear63")
-    p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
+    p.add_argument("--planner", choices=PLANNER_NAMES[1:],
                    help="default: the scenario's own, else spline")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--time", type=float, metavar="T", help="total time [s]; refused if too short")
@@ -289,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--require-signing", action="store_true",
                    help="reject unsigned and wrongly signed messages (needs --signing-key)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the config's [loop], else successive")
-    p.add_argument("--planner", choices=("spline", "linear", "minsnap"),
+    p.add_argument("--planner", choices=PLANNER_NAMES[1:],
                    help="default: the config's, else the scenario's own, else spline")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V",

@@ -31,7 +31,8 @@ from flightstack.rates import RateTable
 
 CONTROLLER_NAMES = ("successive", "lqg", "feedback_lin", "geometric")
 GCS_ACTIONS = ("continue", "hold", "land")
-PLANNER_NAMES = ("", "spline", "linear", "minsnap")
+PLANNER_NAMES = ("", "spline", "linear", "minsnap", "legs")
+"""the planners by name (``trajectory/planning.PLANNERS``), "" for the mission's own"""
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class LoopSettings:
     controller: str = "successive"
     """successive, lqg, feedback_lin or geometric"""
     planner: str = ""
-    """spline, linear or minsnap; "" for the mission's own (a scenario's, else spline)"""
+    """spline, linear, minsnap or legs; "" for the mission's own (a scenario's, else spline)"""
     rate_hz: float = 250.0
     """control tick and sensor rate"""
     delay_compensation: bool = True
@@ -67,7 +68,7 @@ class LoopSettings:
             raise ParamError(f"must be one of {', '.join(CONTROLLER_NAMES)}, got {self.controller!r}",
                              field_name="controller")
         if self.planner not in PLANNER_NAMES:
-            raise ParamError(f"must be one of spline, linear, minsnap or \"\", got {self.planner!r}",
+            raise ParamError(f"must be one of {', '.join(PLANNER_NAMES[1:])} or \"\", got {self.planner!r}",
                              field_name="planner")
         for name in ("rate_hz", "sensor_timeout_s", "startup_timeout_s", "gcs_timeout_s"):
             value = getattr(self, name)

@@ -23,7 +23,7 @@ import json
 import sys
 import time
 
-from flightstack.config import vehicle_params
+from flightstack.config import PLANNER_NAMES, vehicle_params
 from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
 
@@ -349,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="fly a scenario in closed loop with a controller, in process, and report errors")
     p.add_argument("--controller", default="successive", help="successive, lqg, feedback_lin or geometric")
     p.add_argument("--scenario", default="spiral", help="spiral or linear63")
-    p.add_argument("--planner", choices=("spline", "linear", "minsnap"), help="default: the scenario's own")
+    p.add_argument("--planner", choices=PLANNER_NAMES[1:], help="default: the scenario's own")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V", help="spline cruise speed [m/s] (else mean speed)")
     req.add_argument("--time", type=float, metavar="T", help="total time [s]")

@@ -54,3 +54,10 @@ def test_a_bad_config_stops_the_vehicle_process_before_it_flies(tmp_path):
     out = subprocess.run([sys.executable, "-m", "flightstack.cli", "run", "--scenario", "linear63", "--autostart",
                           "--config", str(path)], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 2 and "controller" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_every_planner_is_a_config_choice():
+    from flightstack.config import PLANNER_NAMES
+    from flightstack.trajectory.planning import PLANNERS
+
+    assert PLANNER_NAMES == ("", *PLANNERS)

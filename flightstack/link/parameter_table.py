@@ -58,7 +58,7 @@ enumeration's indices; disarm: needs the vehicle disarmed to change):
 | name | type | default | range | unit | disarm |
 | --- | --- | --- | --- | --- | --- |
 | LOOP_CONTROLLER | INT32 | successive | 0..3 (successive, lqg, feedback_lin, geometric) |  | yes |
-| LOOP_PLANNER | INT32 | auto | 0..3 (auto, spline, linear, minsnap) |  | yes |
+| LOOP_PLANNER | INT32 | auto | 0..4 (auto, spline, linear, minsnap, legs) |  | yes |
 | LOOP_RATE_HZ | REAL32 | 250 | [1, 1000] | Hz | yes |
 | LOOP_DELAY_COMP | INT32 | on | 0..1 (off, on) |  | yes |
 | LOOP_SENS_TOUT_S | REAL32 | 2 | (0, 60] | s |  |
@@ -388,7 +388,7 @@ _HZ_MAX = 1000.0
 _LOOP = (
     _Spec("LOOP_CONTROLLER", "controller", "", 0, len(CONTROLLERS) - 1, "the controller flying the vehicle",
           choices=tuple(CONTROLLERS), in_flight=False),
-    _Spec("LOOP_PLANNER", "planner", "", 0, 3, "the mission's planner (auto: the mission's own, else spline)",
+    _Spec("LOOP_PLANNER", "planner", "", 0, len(PLANNER_CHOICES) - 1, "the mission's planner (auto: the mission's own, else spline)",
           choices=PLANNER_CHOICES, field_values=PLANNER_NAMES, in_flight=False),
     _Spec("LOOP_RATE_HZ", "rate_hz", "Hz", 1.0, _HZ_MAX, "control tick and sensor rate", lo_open=False,
           in_flight=False),

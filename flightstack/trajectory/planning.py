@@ -1,6 +1,6 @@
 """Planners: waypoints and limits in, a checked trajectory out.
 
-Three planners share one feasibility checker (``feasibility.py``):
+Four planners share one feasibility checker (``feasibility.py``):
 
 * ``spline`` (thesis 3.1): a C4 quintic spline (or the thesis's cubic) flown with the
   ramp-cruise-ramp speed profile. Without a request it finds the highest cruise speed
@@ -18,6 +18,11 @@ Three planners share one feasibility checker (``feasibility.py``):
   without stopping. The ratios of the segment times minimize the snap cost (Mellinger
   and Kumar's allocation, ``minimum_snap.allocate_times``); then all segment times are
   scaled together: to the shortest feasible total time, or to the request.
+* ``legs`` (beyond the thesis, ``legs.py``): straight legs at the cruise ``speed_m_s`` (an
+  upper bound; 5 m/s without one), each corner rounded within its waypoint's acceptance
+  radius (``radii_m``), a stop where the radius is 0 or a hold is given (``holds_s``), slower
+  where the corners and the limits need it; the notes say when the cruise is not reached.
+  It flies a speed, not a total time.
 
 The shortest feasible time is reported to 0.01 s, rounded so that it passes the check
 and 0.01 s less does not. A requested time that fails the check is refused with
@@ -36,13 +41,14 @@ import numpy as np
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory, validated_waypoints
 from flightstack.trajectory.feasibility import FeasibilityChecker, FeasibilityReport, Limits
+from flightstack.trajectory.legs import plan_legs
 from flightstack.trajectory.minimum_snap import MinimumSnap, allocate_times
 from flightstack.trajectory.piecewise_linear import PiecewiseLinear
 from flightstack.trajectory.speed_profile import ConstantSpeed, RampCruise, time_at_distance
 from flightstack.trajectory.spline import SplinePath, SplineTrajectory
 from flightstack.trajectory.yaw import yaw_through
 
-PLANNERS = ("spline", "linear", "minsnap")
+PLANNERS = ("spline", "linear", "minsnap", "legs")
 REL_TOL = 1e-3
 """bisections stop when the bracket is this small relative to its feasible end"""
 TIME_STEP_S = 0.01
@@ -94,8 +100,15 @@ def plan(
     speed_m_s: float | None = None,
     yaws_rad=None,
     cubic: bool = False,
+    radii_m=None,
+    holds_s=None,
 ) -> Plan:
-    """Plan with ``planner`` through ``waypoints`` (M, 3) world ENU; see the module docstring."""
+    """Plan with ``planner`` through ``waypoints`` (M, 3) world ENU; see the module docstring.
+
+    ``radii_m`` and ``holds_s`` (M,), the waypoints' acceptance radii [m] and hold times [s], shape the
+    ``legs`` planner's corners and stops; the other planners pass through every waypoint (within any
+    radius) and take no holds.
+    """
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
     if time_s is not None and speed_m_s is not None:
@@ -105,9 +118,16 @@ def plan(
     for name, value in (("time", time_s), ("speed", speed_m_s)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive number, got {value!r}")
+    if holds_s is not None and planner != "legs":
+        raise ValueError("holds go with the legs planner only")
     pts = validated_waypoints(waypoints)
     checker = FeasibilityChecker(params, limits)
     yaw_for = yaw_through(yaws_rad)
+    if planner == "legs":
+        if time_s is not None:
+            raise ValueError("the legs planner flies a cruise speed, not a total time: give a speed")
+        trajectory, report, notes = plan_legs(pts, checker, speed_m_s, radii_m, holds_s, yaw_for)
+        return Plan(planner, trajectory, report, None, notes)
     if planner == "spline":
         result = _plan_spline(SplinePath(pts, degree=3 if cubic else 5), checker, yaw_for, time_s, speed_m_s)
         return Plan(result.planner, result.trajectory, result.report, result.shortest_time_s,

@@ -136,8 +136,8 @@ def test_names_types_and_flags(table):
     p = by_name(table)
     assert p["LOOP_CONTROLLER"].choices == ("successive", "lqg", "feedback_lin", "geometric") == tuple(CONTROLLERS)
     assert p["LOOP_CONTROLLER"].choices == CONTROLLER_NAMES
-    assert p["LOOP_PLANNER"].choices == ("auto", "spline", "linear", "minsnap")
-    assert p["LOOP_PLANNER"].field_values == PLANNER_NAMES == ("", "spline", "linear", "minsnap")
+    assert p["LOOP_PLANNER"].choices == ("auto", "spline", "linear", "minsnap", "legs")
+    assert p["LOOP_PLANNER"].field_values == PLANNER_NAMES == ("", "spline", "linear", "minsnap", "legs")
     assert p["FS_GCS_ACTION"].choices == ("continue", "hold", "land") == GCS_ACTIONS
     assert p["SUCC_INNER"].choices == ("rule", "lqr")
     assert (p["LOOP_RATE_HZ"].min, p["LOOP_RATE_HZ"].max, p["LOOP_RATE_HZ"].min_open) == (1.0, 1000.0, False)
@@ -384,7 +384,7 @@ def test_enum_round_trip(table):
             assert p.check(choice) == (i, "")
             assert p.decode(p.encode(i)) == i and isinstance(p.decode(p.encode(i)), int)
     p = by_name(table)
-    assert [p["LOOP_PLANNER"].to_field(i) for i in range(4)] == ["", "spline", "linear", "minsnap"]
+    assert [p["LOOP_PLANNER"].to_field(i) for i in range(5)] == ["", "spline", "linear", "minsnap", "legs"]
     assert [p["LOOP_DELAY_COMP"].to_field(i) for i in range(2)] == [False, True]
     assert p["LOOP_DELAY_COMP"].check(True) == (1, "")
     assert [p["LOOP_CONTROLLER"].to_field(i) for i in range(4)] == list(CONTROLLERS)
