@@ -18,7 +18,9 @@ world ENU, global frames about the local origin's geodetic position, altitudes a
 A mission without LAND or RTL ends hovering at its last waypoint. Each leg (the waypoints
 between two stops) is planned with the vehicle's planner (``trajectory/planning.py``) at
 the leg's speed: the mean speed for ``linear`` and ``minsnap`` (a total time of length /
-speed), the cruise speed for ``spline``; a leg the planner cannot fly within the limits at
+speed), the cruise speed for ``spline`` and for ``legs``, which also rounds each corner
+within its waypoint's acceptance radius and already flies slower wherever the limits need
+it, so its plan is refused only when even that is infeasible; a leg the planner cannot fly within the limits at
 any speed refuses the whole mission, with the reason. A speed is an upper bound: a leg too fast for the
 vehicle's limits at its speed is flown at the fastest speed within them, and the plan says so
 in its ``notes``. Pure: no I/O, no clock.
@@ -184,13 +186,20 @@ def plan_mission(items: Sequence[MissionItem], params: VehicleParams, planner: s
         yaws = np.array([wp.yaw_rad for wp in merged])
         v = speed if speed is not None else default_speed_m_s
         leg = f"leg from item {merged[0].seq} to {merged[-1].seq}"
+        # legs rounds each corner within its waypoint's acceptance radius; the other planners pass through them
+        radii = [wp.radius_m for wp in merged] if planner == "legs" else None
         try:
-            result = plan(planner, pts, params, limits, speed_m_s=v, yaws_rad=yaws)
+            result = plan(planner, pts, params, limits, speed_m_s=v, yaws_rad=yaws, radii_m=radii)
         except InfeasibleRequest:
             result = None
         except (NoFeasiblePlan, ValueError) as exc:
             raise MissionRefused(f"{leg}: {exc}", merged[0].seq) from None
-        if result is None or not result.report.feasible:  # too fast for the limits: the fastest it can fly
+        if planner == "legs":  # it already flies slower wherever the limits need it: no faster retry
+            if not result.report.feasible:
+                raise MissionRefused(f"{leg} cannot be flown within the limits: {result.report.worst.describe()}",
+                                     merged[0].seq)
+            notes.extend(f"{leg}: {note}" for note in result.notes)
+        elif result is None or not result.report.feasible:  # too fast for the limits: the fastest it can fly
             try:
                 result = plan(planner, pts, params, limits, yaws_rad=yaws)
             except (InfeasibleRequest, NoFeasiblePlan, ValueError) as exc:

@@ -95,3 +95,26 @@ def test_continuing_from_an_item_keeps_the_speed_set_before_it():
     assert [i.seq for i in rest] == [1, 3, 4]
     m = plan_mission(rest, P, "linear", 3.0)
     assert m.start.seq == 3 and m.segments[0].trajectory.duration == pytest.approx(4.0 / 1.0)  # still 1 m/s
+
+
+def test_with_the_legs_planner_each_corner_is_rounded_within_its_items_acceptance_radius():
+    items = [wp(0, 0, 0, 3), wp(1, 10, 0, 3, radius=2.0), wp(2, 10, 2, 3, radius=0.5), wp(3, 0, 2, 3)]
+    m = plan_mission(items, P, "legs", 5.0)
+    (segment,) = m.segments
+    traj = segment.trajectory
+    assert list(traj.radii_m[1:3]) == [2.0, 0.5]
+    t = np.linspace(0, traj.duration, 4001)
+    pos = traj.sample(t).pos
+    corners, radii = np.array([[10, 0, 3], [10, 2, 3]]), np.array([2.0, 0.5])
+    near = np.linalg.norm(pos[:, None, :] - corners[None], axis=2)  # (N, 2)
+    on_legs = (np.abs(pos[:, 1]) < 1e-9) | (np.abs(pos[:, 1] - 2) < 1e-9) | (np.abs(pos[:, 0] - 10) < 1e-9)
+    # off the straight legs only inside a corner's radius, and no corner passed through
+    assert np.all(np.any(near[~on_legs] <= radii + 1e-9, axis=1)) and np.sum(~on_legs) > 100
+    assert near.min() > 1e-3
+    assert traj.sample(t).vel.max() <= 5.0 + 1e-9
+
+
+def test_with_the_legs_planner_a_leg_too_fast_for_the_limits_is_flown_slower_and_said():
+    m = plan_mission([wp(0, 0, 0, 2), wp(1, 30, 0, 2)], P, "legs", 40.0)
+    assert any("the cruise of 40 m/s is not reached" in note for note in m.notes)
+    assert m.segments[0].trajectory.sample(np.linspace(0, m.duration_s, 500)).vel[:, 0].max() < 40.0
