@@ -1,6 +1,7 @@
 """``gcs``: the ground station's command line.
 
     gcs [--link udpin:127.0.0.1:14550] [--signing-key K] mission upload FILE | download [FILE] | clear
+        (FILE: QGC WPL 110 .waypoints or QGroundControl .plan, ground_station/missions.py)
     gcs [--link ...] param list | get NAME | set NAME VALUE
     gcs [--link ...] fly FILE [--log FILE.tlog] [--timeout S]
     gcs log FILE.tlog
@@ -50,7 +51,7 @@ def _mission(args) -> int:
         elif args.action == "download":
             got = client.download(progress=_progress)
             if args.file:
-                write_mission_file(args.file, got)
+                write_mission_file(args.file, got, _vehicle_home(s))
                 print(f"gcs: downloaded {len(got)} items to {args.file}")
             else:
                 for it in got:
@@ -61,6 +62,19 @@ def _mission(args) -> int:
             client.clear()
             print("gcs: the vehicle's mission is cleared")
     return 0
+
+
+def _vehicle_home(s) -> tuple[float, float, float] | None:
+    """The home written beside a downloaded mission (lat [deg], lon [deg], alt [m AMSL]): the vehicle's
+    HOME_POSITION when it sent one (it has armed), else, disarmed, where it stands (GLOBAL_POSITION_INT),
+    which is where it will arm and set its home; None when the session has neither."""
+    home = s.latest("HOME_POSITION")
+    if home is not None:
+        return home.latitude / 1e7, home.longitude / 1e7, home.altitude / 1e3
+    pos = s.latest("GLOBAL_POSITION_INT")
+    if pos is not None and s.mode == "disarmed":
+        return pos.lat / 1e7, pos.lon / 1e7, pos.alt / 1e3
+    return None
 
 
 def _param(args) -> int:
@@ -192,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="wait this long for the vehicle's heartbeat (default 30 s)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("mission", help="upload, download or clear the vehicle's mission (QGC WPL 110 files)")
+    p = sub.add_parser("mission", help="upload, download or clear the vehicle's mission (QGC WPL 110 .waypoints or "
+                                       "QGroundControl .plan files, by the file's extension or content)")
     p.add_argument("action", choices=("upload", "download", "clear"))
     p.add_argument("file", nargs="?", metavar="FILE")
     p.set_defaults(func=_mission)

@@ -71,6 +71,24 @@ def test_plan_a_file_with_each_planner(tmp_path):
         assert "feasible           yes" in proc.stdout and "duration" in proc.stdout
 
 
+@pytest.mark.parametrize("waypoints", [
+    # a QGC / Mission Planner file: the home item, then global waypoints 4 m apart, 2 m above home
+    ["0\t0\t3\t16\t0\t0\t0\tnan\t47.397742\t8.545594\t2\t1", "0\t0\t3\t16\t0\t0\t0\tnan\t47.397778\t8.545594\t2\t1",
+     "0\t0\t3\t16\t0\t0\t0\tnan\t47.397778\t8.545647\t2\t1"],
+    # a gcs download of a local mission: the home item, then local ENU waypoints
+    ["0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t2\t1", "0\t0\t4\t16\t0\t0\t0\tnan\t4\t0\t2\t1",
+     "0\t0\t4\t16\t0\t0\t0\tnan\t4\t4\t2\t1"],
+])
+def test_plan_takes_item_0_of_a_file_as_its_home(tmp_path, waypoints):
+    """QGC's rule, as gcs mission upload and gcs fly apply it: a global item 0 is the home, not a waypoint."""
+    wp = tmp_path / "qgc.waypoints"
+    wp.write_text("\n".join(["QGC WPL 110", "0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1", *waypoints])
+                  + "\n")
+    proc = run("flightstack", "plan", str(wp), "--planner", "linear", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["length_m"] == pytest.approx(8.0, abs=0.05)  # 4 m, then 4 m: 3 waypoints, not 4
+
+
 def test_plan_refuses_a_time_too_short_with_the_shortest_feasible_time():
     proc = run("flightstack", "plan", "linear63", "--planner", "linear", "--time", "10")
     assert proc.returncode == 1

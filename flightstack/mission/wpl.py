@@ -17,7 +17,7 @@ degrees, MAVLink/NED convention (clockwise from north), NaN for "none" (the vehi
 mode). It becomes the thesis yaw psi = pi/2 - radians(param4), wrapped to (-pi, pi] (psi about
 world z, counter-clockwise from east; docs/frames.md).
 
-Frames (``MAV_FRAME``; all items of a file must be local, or all global):
+Frames (``MAV_FRAME``; the waypoints of a file must be all local, or all global):
 
 * ``MAV_FRAME_LOCAL_ENU`` (4): x, y, z are east, north, up in metres, the world frame as is.
 * ``MAV_FRAME_LOCAL_NED`` (1): x, y, z are north, east, down in metres -> ENU (y, x, -z).
@@ -29,21 +29,30 @@ Frames (``MAV_FRAME``; all items of a file must be local, or all global):
   (``flightstack.mission.geodesy``), AMSL altitudes taken as ellipsoid heights, which only
   shifts every point by the same geoid height.
 
-Home and item 0 (the QGC / ArduPilot convention, decided here as follows):
+Home and item 0 (QGroundControl's rule, shared with the ground station's reader,
+``ground_station/missions.py``, so that ``flightstack plan``, ``gcs mission upload`` and ``gcs fly``
+treat a file alike):
 
-* **Global files**: when the file has more than one item, item 0 (the first item, file line
-  2 unless comments precede it) is the *home position*, never a waypoint; QGC and Mission
-  Planner write the planned home there and ArduPilot keeps home in mission slot 0. When
-  ``home`` is not given, item 0 is the home: it must then be in an AMSL frame (0 or 5), since
-  a relative-altitude item 0 gives no absolute altitude. An explicit ``home`` (the CLI's
-  ``--home LAT,LON,ALT``) overrides item 0's coordinates, and item 0 is still dropped.
-  Without either: an error asking for ``--home LAT,LON,ALT``.
-* **Local files**: every item is a waypoint, item 0 included; the local origin is the world
-  origin and ``home`` is not used.
+* QGroundControl loads a QGC WPL 110 file with its first item as the *planned home position*,
+  never a mission item (``MissionController::_loadTextMissionFile``: "ArduPilot file, planned
+  home position is already in position 0"); Mission Planner writes home there and ArduPilot
+  keeps it in mission slot 0. So **item 0 is the home position when it is in a global frame**
+  (:data:`HOME_FRAMES`: latitude, longitude), whatever its command, and the waypoints are the
+  items after it. A file whose item 0 is in a local frame has no home item (QGC and Mission
+  Planner write home in MAV_FRAME_GLOBAL only): every item is a waypoint, item 0 included, as
+  in the scenario files.
+* A home item at latitude 0 and longitude 0 is a placeholder (what this project's ground station
+  writes when it knows no home; QGC too ignores a home at 0, 0 that a vehicle reports): it gives
+  no home.
+* Global waypoints are about the home: an explicit ``home`` (the CLI's ``--home LAT,LON,ALT``)
+  or else item 0's coordinates, which must then be in an AMSL frame (0 or 5), since a
+  relative-altitude item 0 gives no absolute altitude. Without either: an error asking for
+  ``--home LAT,LON,ALT``. Local waypoints are about the world origin; a home item and ``home``
+  are not used.
 
 Errors are :class:`WaypointFileError` (a ``ValueError``) whose message starts with the file
 name and names the line when one is to blame. Items in messages are numbered from 1 in file
-order (item 1 is the first item line, the home item of a global file included).
+order (item 1 is the first item line, a home item included).
 
 Writing (:func:`write_waypoints`) builds the items as mavwp ``MISSION_ITEM`` messages in a
 ``MAVWPLoader`` but formats the lines itself: ``MAVWPLoader.save`` writes every float with
@@ -77,6 +86,8 @@ MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_FRAME_LOCAL_ENU = 4
 MAV_FRAME_GLOBAL_INT = 5
 MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_FRAME_GLOBAL_TERRAIN_ALT = 10
+MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 MAV_CMD_NAV_WAYPOINT = 16
 
 LOCAL_FRAMES = frozenset({MAV_FRAME_LOCAL_ENU, MAV_FRAME_LOCAL_NED})
@@ -87,6 +98,8 @@ GLOBAL_RELATIVE_FRAMES = frozenset({MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLO
 """global frames whose altitude is above home"""
 GLOBAL_FRAMES = GLOBAL_AMSL_FRAMES | GLOBAL_RELATIVE_FRAMES
 SUPPORTED_FRAMES = LOCAL_FRAMES | GLOBAL_FRAMES
+HOME_FRAMES = GLOBAL_FRAMES | {MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
+"""frames (x, y latitude and longitude) in which a file's item 0 is the home position, not a mission item"""
 
 WRITE_FRAMES = {
     "local_enu": MAV_FRAME_LOCAL_ENU,
@@ -170,10 +183,11 @@ def parse_home(text: str) -> tuple[float, float, float]:
         lat, lon, alt = (float(p) for p in parts)
     except ValueError:
         raise ValueError(f"home must be LAT,LON,ALT (degrees, degrees, metres), got {text!r}") from None
-    return _check_home((lat, lon, alt))
+    return check_home((lat, lon, alt))
 
 
-def _check_home(home: Sequence[float]) -> tuple[float, float, float]:
+def check_home(home: Sequence[float]) -> tuple[float, float, float]:
+    """``home`` as (lat [deg], lon [deg], alt [m AMSL]) floats; ValueError unless three finite numbers, lat in [-90, 90]."""
     try:
         lat, lon, alt = (float(v) for v in home)
     except (TypeError, ValueError):
@@ -188,6 +202,14 @@ def _check_home(home: Sequence[float]) -> tuple[float, float, float]:
 def _enum_name(enum: str, value: int) -> str:
     entry = mavutil.mavlink.enums.get(enum, {}).get(value)
     return entry.name if entry is not None else f"unknown {enum} {value}"
+
+
+def home_of_item(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float] | None:
+    """The home a file's home item gives: (lat [deg], lon [deg], alt [m]), or None for the placeholder at
+    latitude 0, longitude 0 (see the module docstring, "Home and item 0")."""
+    if lat_deg == 0.0 and lon_deg == 0.0:
+        return None
+    return float(lat_deg), float(lon_deg), float(alt_m)
 
 
 def file_name(path: str | os.PathLike[str]) -> str:
@@ -274,13 +296,16 @@ def load_waypoints(path: str | os.PathLike[str], home: Sequence[float] | None = 
     def where(i: int) -> str:
         return f"{name}, line {lines[i]} (item {i + 1})"
 
+    if not items:
+        raise WaypointFileError(f"{name}: fewer than two waypoints (the file has no items)")
+    first = 1 if items[0].frame in HOME_FRAMES else 0  # item 0 in a global frame is the home position
     for i, w in enumerate(items):
         if w.frame not in SUPPORTED_FRAMES:
             supported = ", ".join(f"{_enum_name('MAV_FRAME', f)} ({f})" for f in sorted(SUPPORTED_FRAMES))
             raise WaypointFileError(
                 f"{where(i)}: unsupported frame {_enum_name('MAV_FRAME', w.frame)} ({w.frame}); use one of {supported}"
             )
-        if w.command != MAV_CMD_NAV_WAYPOINT:
+        if i >= first and w.command != MAV_CMD_NAV_WAYPOINT:  # the home item's command does not matter
             raise WaypointFileError(
                 f"{where(i)}: unsupported command {_enum_name('MAV_CMD', w.command)} ({w.command}); "
                 f"only MAV_CMD_NAV_WAYPOINT ({MAV_CMD_NAV_WAYPOINT}) is accepted"
@@ -293,32 +318,29 @@ def load_waypoints(path: str | os.PathLike[str], home: Sequence[float] | None = 
         if w.frame in GLOBAL_FRAMES and not -90.0 <= w.x <= 90.0:
             raise WaypointFileError(f"{where(i)}: latitude {w.x!r} outside [-90, 90] degrees")
 
-    if not items:
-        raise WaypointFileError(f"{name}: fewer than two waypoints (the file has no items)")
-    is_global = items[0].frame in GLOBAL_FRAMES
-    for i, w in enumerate(items):
-        if (w.frame in GLOBAL_FRAMES) != is_global:
-            raise WaypointFileError(
-                f"{where(i)}: frame {_enum_name('MAV_FRAME', w.frame)} mixes local and global frames "
-                f"(item 1 is in {_enum_name('MAV_FRAME', items[0].frame)})"
-            )
-
-    first = 1 if is_global and len(items) > 1 else 0  # item 0 of a global file is home
     wps = items[first:]
     if len(wps) < 2:
         extra = " after the home item 1" if first else ""
         raise WaypointFileError(f"{name}: fewer than two waypoints ({len(wps)} waypoint{extra})")
+    is_global = wps[0].frame in GLOBAL_FRAMES
+    for i, w in enumerate(wps, start=first):
+        if (w.frame in GLOBAL_FRAMES) != is_global:
+            raise WaypointFileError(
+                f"{where(i)}: frame {_enum_name('MAV_FRAME', w.frame)} mixes local and global frames "
+                f"(item {first + 1} is in {_enum_name('MAV_FRAME', wps[0].frame)})"
+            )
 
     raw = np.array([[w.x, w.y, w.z] for w in wps], dtype=float)
     if is_global:
         if home is not None:
             try:
-                home_t = _check_home(home)
+                home_t = check_home(home)
             except ValueError as exc:
                 raise WaypointFileError(f"{name}: {exc}") from None
-        elif items[0].frame in GLOBAL_AMSL_FRAMES:  # item 0 is home (first == 1 here, len(wps) >= 2)
-            home_t = (items[0].x, items[0].y, items[0].z)
-        else:
+        elif (home_t := home_of_item(items[0].x, items[0].y, items[0].z)) is None:  # item 0 is home (first == 1)
+            raise WaypointFileError(f"{where(0)}: item 1 is the home position, but at latitude 0, longitude 0 it is "
+                                    f"a placeholder that gives none; {_HOME_HINT}")
+        elif items[0].frame not in GLOBAL_AMSL_FRAMES:
             raise WaypointFileError(
                 f"{where(0)}: item 1 is the home position, but in frame {_enum_name('MAV_FRAME', items[0].frame)} "
                 f"it has no altitude above mean sea level; {_HOME_HINT}"
@@ -396,7 +418,7 @@ def write_waypoints(
     if code in GLOBAL_FRAMES:
         if home is None:
             raise ValueError(f"frame {frame!r} needs home=(lat deg, lon deg, alt m AMSL)")
-        home_t = _check_home(home)
+        home_t = check_home(home)
         loader.add(_mission_item(0, MAV_FRAME_GLOBAL, 0.0, *home_t))
         coords = enu_to_geodetic(pos, home_t)
         if code in GLOBAL_RELATIVE_FRAMES:

@@ -113,6 +113,30 @@ def test_mavlink_home_item_with_command_0_is_accepted(tmp_path):
     np.testing.assert_allclose(load_waypoints(path).positions, [[0, 0, 2], [0, 0, 4]], atol=1e-6)
 
 
+def test_item_0_in_a_global_frame_is_home_whatever_its_command(tmp_path):
+    """QGC takes the first item of a QGC WPL 110 file as the planned home (MissionController::_loadTextMissionFile)."""
+    lat, lon, alt = HOME
+    path = write(tmp_path, item(0, 0, lat, lon, alt, command=22), item(1, 3, lat, lon, 2), item(2, 3, lat, lon, 4))
+    np.testing.assert_allclose(load_waypoints(path).positions, [[0, 0, 2], [0, 0, 4]], atol=1e-6)
+    assert load_waypoints(path).home == HOME
+
+
+def test_a_home_item_before_local_waypoints_is_not_a_waypoint(tmp_path):
+    """The ground station writes a home item before a local mission (a download): the waypoints are the rest."""
+    path = write(tmp_path, item(0, 0, *HOME), item(1, 4, 0, 0, 1), item(2, 4, 3, 0, 1))
+    wps = load_waypoints(path)
+    np.testing.assert_array_equal(wps.positions, [[0, 0, 1], [3, 0, 1]])
+    assert wps.home is None  # local waypoints are about the world origin
+
+
+def test_a_home_item_at_latitude_0_longitude_0_is_a_placeholder(tmp_path):
+    lat, lon, _ = HOME
+    path = write(tmp_path, item(0, 0, 0.0, 0.0, 0.0), item(1, 3, lat, lon, 10.0), item(2, 3, lat, lon + 1e-3, 10.0))
+    msg = load_error(path)
+    assert "line 2" in msg and "placeholder" in msg and "--home LAT,LON,ALT" in msg
+    assert len(load_waypoints(path, home=HOME)) == 2
+
+
 # --- yaw ----------------------------------------------------------------------------------------------------------
 
 def test_yaw_heading_conversion():
@@ -242,6 +266,10 @@ def test_mixed_local_and_global(tmp_path):
                                    [item(0, 0, *HOME), item(1, 3, HOME[0], HOME[1], 5)]])
 def test_fewer_than_two_waypoints(tmp_path, lines):
     assert "fewer than two waypoints" in load_error(write(tmp_path, *lines))
+
+
+def test_a_single_global_item_is_only_the_home(tmp_path):
+    assert "(0 waypoint after the home item 1)" in load_error(write(tmp_path, item(0, 3, *HOME)))
 
 
 def test_consecutive_identical_waypoints(tmp_path):
