@@ -8,10 +8,13 @@ a MAVLink 2 encoder: :func:`mavlink2_connection` opens a mavutil connection that
 touching mavutil's process-wide dialect switch.
 
 Protocol (https://mavlink.io/en/services/mission.html): the side waiting for an answer re-sends
-its last message after ``timeout_s`` without one (1.5 s by the spec), up to ``retries`` times (5),
-then the call raises :class:`MissionError` with :attr:`MissionResult.TIMEOUT`. Only messages from
-the target vehicle count, and a message that is not the awaited one (a duplicate, an item out of
-order, a stream message) neither answers nor restarts the timeout. In an upload every item
+its last message after ``timeout_s`` without one (1.5 s by the spec; ``item_timeout_s``, 250 ms,
+when it waits for a mission item in a download), up to ``retries`` times (5), then the call
+raises :class:`MissionError` with :attr:`MissionResult.TIMEOUT`. Only messages from the target
+vehicle count, and a message that is not the awaited one (a duplicate, a stream message) neither
+answers nor restarts the timeout; an item out of sequence in a download (not the requested one,
+nor a repeat of the one before) makes the client request the awaited one again at once, which
+counts as a retry ("the expected item should be re-requested by the GCS"). In an upload every item
 request is answered with the requested item (the vehicle re-requests an item that was lost), the
 deprecated MISSION_REQUEST with MISSION_ITEM_INT too. A download ends with the client's
 MISSION_ACK. A refusal (an error MISSION_ACK) raises :class:`MissionError` with the
@@ -34,6 +37,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.mission.items import MissionItem
+from flightstack.mission.protocol import ITEM_TIMEOUT_S, RETRIES, TIMEOUT_S
 from ground_station.link_io import VehicleClient
 
 Progress = Callable[[int, int], None]
@@ -108,21 +112,27 @@ def mavlink2_connection(device: str, source_system: int = 255,
 
 
 _DONE = object()
+_AGAIN = object()
+"""a step's answer: re-send the last message now, as after a timeout"""
 
 
 class MissionClient(VehicleClient):
     """Mission transactions with the vehicle ``target_system``/``target_component`` over ``conn``.
 
-    ``timeout_s`` [s] and ``retries`` as in the spec (1.5 s, 5); ``clock`` gives seconds for the
-    deadlines (monotonic).
+    ``timeout_s`` [s], ``item_timeout_s`` [s] (the wait for a requested item) and ``retries`` as in the spec
+    (1.5 s, 0.25 s, 5); ``clock`` gives seconds for the deadlines (monotonic).
     """
 
     RECEIVED = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
                 "MISSION_ITEM", "MISSION_CURRENT", "STATUSTEXT")
 
-    def __init__(self, conn, target_system: int = 1, target_component: int = 1, timeout_s: float = 1.5,
-                 retries: int = 5, *, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, conn, target_system: int = 1, target_component: int = 1, timeout_s: float = TIMEOUT_S,
+                 retries: int = RETRIES, *, item_timeout_s: float = ITEM_TIMEOUT_S,
+                 clock: Callable[[], float] = time.monotonic):
         super().__init__(conn, target_system, target_component, timeout_s, retries, clock=clock)
+        if not item_timeout_s > 0.0:
+            raise ValueError("item_timeout_s must be > 0")
+        self.item_timeout_s = float(item_timeout_s)
 
     # --- the calls --------------------------------------------------------------------------------------------------
 
@@ -193,8 +203,10 @@ class MissionClient(VehicleClient):
                                        f"then {msg.count}.")
                 return None
             if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and state["count"] is not None:
+                if msg.seq == len(items) - 1:
+                    return None  # a repeat of the item just received: its request crossed it
                 if msg.seq != len(items):
-                    return None  # a duplicate or out of order: only a timeout re-requests
+                    return _AGAIN  # out of sequence: dropped, the awaited one requested again
                 items.append(MissionItem.from_message(msg))
                 if progress is not None:
                     progress(len(items), state["count"])
@@ -246,35 +258,37 @@ class MissionClient(VehicleClient):
     def _request(self, seq: int):
         return mavlink.MAVLink_mission_request_int_message(self.target_system, self.target_component, seq, _MISSION)
 
+    def _wait_s(self, sent) -> float:
+        """How long [s] to wait for the answer to ``sent``: an item request waits ``item_timeout_s``."""
+        return self.item_timeout_s if sent.get_type() == "MISSION_REQUEST_INT" else self.timeout_s
+
     def _exchange(self, first, step: Callable, operation: str, waiting: Callable[[], str]) -> None:
         """Send ``first``, then feed each message to ``step`` until it returns _DONE; a message it returns is sent
-        (the next request or item) and restarts the timeout; a timeout re-sends the last message sent."""
+        (the next request or item) and restarts the timeout; a timeout, or _AGAIN, re-sends the last message
+        sent, up to ``retries`` times."""
         self._forget_texts()
         last = first
         self._send(last)
         tries = 1
-        deadline_s = self._clock() + self.timeout_s
+        deadline_s = self._clock() + self._wait_s(last)
         while True:
             msg = self._recv(deadline_s)
-            if msg is None:
+            reply = None if msg is None or msg.get_type() == "STATUSTEXT" else step(msg)
+            if reply is _DONE:
+                return
+            if msg is None or reply is _AGAIN:
                 if tries > self.retries:
                     raise MissionError(MissionResult.TIMEOUT,
                                        f"No answer from vehicle {self._who} in the {operation}: waited for "
-                                       f"{waiting()} {tries} times {self.timeout_s:g} s.")
+                                       f"{waiting()} {tries} times {self._wait_s(last):g} s.")
                 self._send(last)
                 tries += 1
-                deadline_s = self._clock() + self.timeout_s
-                continue
-            if msg.get_type() == "STATUSTEXT":
-                continue
-            reply = step(msg)
-            if reply is _DONE:
-                return
-            if reply is not None:
+                deadline_s = self._clock() + self._wait_s(last)
+            elif reply is not None:
                 last = reply
                 self._send(last)
                 tries = 1
-                deadline_s = self._clock() + self.timeout_s
+                deadline_s = self._clock() + self._wait_s(last)
 
     def _refused(self, ack, operation: str) -> None:
         """Raise the MissionError of an error MISSION_ACK, with the vehicle's STATUSTEXT (waiting briefly for it)."""

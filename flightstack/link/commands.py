@@ -7,7 +7,8 @@ What the vehicle accepts:
 | --- | --- | --- |
 | COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks), DISARM (not airborne, even forced: p2 21196) |
 | NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
-| MISSION_START (300) | p1 first item: 0 only | START (on the ground it takes off first) |
+| MISSION_START (300) | p1 first item: 0 only | START (on the ground it takes off first; flown already: nothing) |
+| DO_SET_MISSION_CURRENT (224) | p1 item (-1: the current), p2 reset 0 or 1 | as MISSION_SET_CURRENT (``ground.py``) |
 | NAV_LAND (21) | | LAND where it is |
 | NAV_RETURN_TO_LAUNCH (20) | | RTL |
 | DO_SET_MODE (176) | p1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 in ``CUSTOM_MODES`` | HOLD, START, LAND or RTL |
@@ -52,6 +53,8 @@ class CommandRequest:
     """TAKEOFF: altitude above home [m]; None: the mission's"""
     message_id: int | None = None
     """REQUEST_MESSAGE: the message to send"""
+    mission_seq: int | None = None
+    """DO_SET_MISSION_CURRENT: the item to make current (-1: the current one)"""
     refusal: str | None = None
     """set when the command is understood but its parameters are not acceptable"""
     unsupported: bool = False
@@ -78,6 +81,16 @@ def decode_command(msg) -> CommandRequest:
         if p[0] not in (0.0,) and not math.isnan(p[0]):
             return CommandRequest(cmd, refusal=f"the mission starts from its first item only (param1 0, got {p[0]:g})")
         return CommandRequest(cmd, Event.START)
+    if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+        # common.xml: p1 "Mission sequence value to set. -1 for the current mission item", p2 "Reset mission
+        # (MAV_BOOL_TRUE). Values not equal to 0 or 1 are invalid" (PX4's navigator_main.cpp DENIES them); there
+        # are no jump counters to reset here, and a new current item ends COMPLETE either way
+        if not (math.isfinite(p[0]) and p[0] == int(p[0]) and p[0] >= -1):
+            return CommandRequest(cmd, refusal=f"set mission current: param1 must be an item number or -1, "
+                                                f"got {p[0]:g}")
+        if p[1] not in (0.0, 1.0):
+            return CommandRequest(cmd, refusal=f"set mission current: param2 (reset) must be 0 or 1, got {p[1]:g}")
+        return CommandRequest(cmd, mission_seq=int(p[0]))
     if cmd == mavlink.MAV_CMD_NAV_LAND:
         return CommandRequest(cmd, Event.LAND)
     if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:

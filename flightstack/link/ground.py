@@ -6,9 +6,18 @@ hands each message to its service, and sends what they answer:
 * missions: ``mission/protocol.py`` (the microservice) with the vehicle's own check: a
   structurally valid mission is planned (``mission/semantics.py``) before it is accepted, and
   refused with MAV_MISSION_INVALID and the planner's reason when it cannot be flown; an
-  accepted mission becomes the one START flies. MISSION_ITEM_REACHED and MISSION_CURRENT
-  follow the waypoints the executive reports reached. MISSION_SET_CURRENT makes START fly
-  on from that item; in flight the vehicle goes there at once, skipping the items between.
+  accepted mission becomes the one START flies (one uploaded while another is flown: the
+  flight goes on, the next START or set-current flies the new one). MISSION_SET_CURRENT
+  and MAV_CMD_DO_SET_MISSION_CURRENT (with its COMMAND_ACK) make START fly on from that
+  item, once the mission from there plans; in flight the vehicle goes there at once,
+  skipping the items between. Answers to a transaction go to the link it came on, the rest
+  (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT) to every link, as the spec says.
+  Progress follows the flight of the mission on the vehicle (a flight of a mission
+  uploaded over, or of the autostart one, reports nothing): each START restarts it at the
+  item it flies from; the executive reports the waypoints reached and the end's LAND or
+  RTL at touchdown; NAV_TAKEOFF and DO_CHANGE_SPEED items are reached as soon as they are
+  current. A START while the vehicle flies the very mission a START would fly (a client
+  retrying after a lost COMMAND_ACK) is acknowledged and changes nothing.
 * commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
   COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
 * parameters: ``link/parameters.py``; a change takes effect at once (flight settings,
@@ -50,6 +59,10 @@ RESTART_ONLY = {
     "LOOP_PROGRESS_HZ": "the running loop keeps its rates table: set it in the config file",
 }
 """parameters the running vehicle cannot take: refused with the reason"""
+DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_CHANGE_SPEED})
+"""items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
+legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb); PX4's
+MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp) returns true for DO_CHANGE_SPEED"""
 LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
                  Mode.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF, Mode.HOLD: mavlink.MAV_LANDED_STATE_IN_AIR,
                  Mode.MISSION: mavlink.MAV_LANDED_STATE_IN_AIR, Mode.LAND: mavlink.MAV_LANDED_STATE_LANDING,
@@ -73,7 +86,16 @@ class GroundLink:
         loop = store.loop_settings()
         self.origin_lla = loop.origin_lla
         self.base_rate_hz = vehicle.pipeline.controller.rate_hz
-        self.missions = MissionServer(check=self._check, home=self.origin_lla)
+        self.missions = MissionServer(check=self._check, check_current=self._check_current,
+                                      executing=self._executing, home=self.origin_lla)
+        self._loaded: PlannedMission | None = None
+        """the plan of the server's mission given to the executive (None: none, or the executive's own)"""
+        self._loaded_version = self.missions.version
+        """the server's mission version ``_loaded`` is of"""
+        self._from_seq = 0
+        """the item the loaded plan starts at (MISSION_SET_CURRENT plans the mission on from there)"""
+        self._continuation: tuple[int, PlannedMission] | None = None
+        """a set-current accepted this tick: the item and the plan from it, to give the executive"""
         self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
         self.parameters = ParameterServer(store, allow=self._allow, on_change=self._changed)
         self.rates = store.telemetry_rates().table(self.base_rate_hz)
@@ -116,35 +138,75 @@ class GroundLink:
             return MissionRejection(mavlink.MAV_MISSION_INVALID, exc.seq, f"mission refused: {exc}")
         return None
 
-    def _continue_from(self, seq: int, state: State, time_usec: int) -> None:
-        """MISSION_SET_CURRENT: what START flies is the mission from item ``seq`` on; in flight, it goes there now
-        on the shortest path, skipping the items between (the spec's wording)."""
+    def _check_current(self, seq: int) -> str | None:
+        """Whether item ``seq`` may become current: the mission from it on must plan (kept for
+        :meth:`_continue_from`)."""
         try:
-            planned = self._plan(tuple(items_from(self.missions.mission, seq)))
+            self._continuation = (seq, self._plan(tuple(items_from(self.missions.mission, seq))))
         except MissionRefused as exc:
-            self.say(mavlink.MAV_SEVERITY_WARNING, f"cannot continue from item {seq}: {exc}")
-            return
-        self.executive.set_mission(planned)
+            return f"Cannot continue from item {seq}: {exc}"
+        return None
+
+    def _continue_from(self, state: State, time_usec: int) -> None:
+        """A set-current accepted: what START flies is the mission from that item on; in flight, it goes there now
+        on the shortest path, skipping the items between (the spec's wording)."""
+        seq, planned = self._continuation
+        self._continuation = None
+        self._load(planned, seq)
         if self.executive.mode is Mode.MISSION:
             t = self.executive.command(Event.START, state, time_usec)
             self._report(t)
             self._made.append(t)
 
+    def _load(self, planned: PlannedMission | None, from_seq: int) -> None:
+        self.executive.set_mission(planned)
+        self._loaded, self._loaded_version, self._from_seq = planned, self.missions.version, from_seq
+
+    def _is_loaded(self, planned: PlannedMission | None) -> bool:
+        """``planned`` is the plan of the mission the server holds now (not one uploaded over, nor the autostart
+        one; a mission accepted this tick has no plan loaded until the tick's messages are handled)."""
+        return planned is not None and planned is self._loaded and self._loaded_version == self.missions.version
+
+    def _executing(self) -> bool:
+        """The vehicle executes the server's mission (MISSION_CURRENT.mission_mode 1, mission_state ACTIVE)."""
+        return self._is_loaded(self.executive.executing)
+
     def _mission_changed(self) -> None:
         items = self.missions.mission
         planned = self._planned.get(items) if items else None
-        self.executive.set_mission(planned)
+        flying_another = planned is not None and self.executive.mode is Mode.MISSION
+        self._load(planned, 0)
         self._mission_version = self.missions.version
         if planned is not None:
             self.say(mavlink.MAV_SEVERITY_INFO, f"mission of {len(items)} items planned: {planned.length_m:.1f} m in "
                                                 f"{planned.duration_s:.1f} s")
             for note in planned.notes:
                 self.say(mavlink.MAV_SEVERITY_NOTICE, note)
+        if flying_another:
+            self.say(mavlink.MAV_SEVERITY_NOTICE, "the mission being flown goes on; START flies the new one")
+
+    def _mission_started(self) -> None:
+        """An accepted START flies the loaded plan from its first item: progress restarts there."""
+        self._send(self.missions.set_current(self._from_seq))
+        self._pass_done_items()
+
+    def _pass_done_items(self) -> None:
+        """The current items the flight does nothing for are reached at once (``DONE_WHEN_CURRENT``)."""
+        server = self.missions
+        while (server.mission_state != mavlink.MISSION_STATE_COMPLETE
+               and server.mission[server.current_seq].command in DONE_WHEN_CURRENT):
+            self._send(server.reached(server.current_seq))
 
     # --- sending ----------------------------------------------------------------------
     def _send(self, messages, link: int | None = None) -> None:
         for msg in messages:
             self.endpoint.send(msg, link)
+
+    def _send_mission(self, messages, link: int) -> None:
+        """The mission server's answer: what names a partner (ACK, requests, items, count) back on ``link``,
+        the rest (MISSION_CURRENT, STATUSTEXT) on every link: the spec's broadcasts."""
+        for msg in messages:
+            self.endpoint.send(msg, link if hasattr(msg, "target_system") else None)
 
     def say(self, severity: int, text: str) -> None:
         self._text_id = self._text_id % 65535 + 1
@@ -159,9 +221,9 @@ class GroundLink:
         for link, msg in self.endpoint.poll():
             kind = msg.get_type()
             if kind in MISSION_MESSAGES:
-                self._send(self.missions.handle(msg, now_s), link)
-                if kind == "MISSION_SET_CURRENT" and self.missions.current_seq == msg.seq:
-                    self._continue_from(msg.seq, state, m.time_usec)
+                self._send_mission(self.missions.handle(msg, now_s), link)
+                if self._continuation is not None:  # a set-current addressed to us and accepted
+                    self._continue_from(state, m.time_usec)
             elif kind.startswith("PARAM_"):
                 self._send(self.parameters.handle(msg), link)
             elif kind in ("COMMAND_LONG", "COMMAND_INT") and msg.target_system in (0, 1):
@@ -181,6 +243,15 @@ class GroundLink:
             self.say(mavlink.MAV_SEVERITY_WARNING, req.refusal)
             self._send([command_ack(msg, mavlink.MAV_RESULT_DENIED)], link)
             return
+        if req.mission_seq is not None:
+            self._set_current_command(msg, req.mission_seq, link, state, time_usec)
+            return
+        if req.event is Event.START and self.executive.executing is not None \
+                and self.executive.executing is self.executive.mission:
+            # a repeated START (its ACK was lost): PX4's Commander accepts a switch to the mode it is in, no change
+            self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
+            self.say(mavlink.MAV_SEVERITY_INFO, "start mission: the mission is being flown already")
+            return
         if req.message_id is not None:
             reply = self._requested(req.message_id)
             if reply is None:
@@ -197,6 +268,16 @@ class GroundLink:
         self._report(t)
         self._made.append(t)
 
+    def _set_current_command(self, msg, seq: int, link: int, state: State, time_usec: int) -> None:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: what MISSION_SET_CURRENT does, with a COMMAND_ACK; common.xml: "The
+        command will ACK with MAV_RESULT_FAILED if the sequence number is out of range (including if there is
+        no mission item)"; FAILED too when the mission from there does not plan. -1: the current item."""
+        done, out = self.missions.request_current(self.missions.current_seq if seq == -1 else seq)
+        self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if done else mavlink.MAV_RESULT_FAILED)], link)
+        self._send(out)
+        if done:
+            self._continue_from(state, time_usec)
+
     def _requested(self, message_id: int):
         if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(_version_tuple())
@@ -209,14 +290,16 @@ class GroundLink:
         return tm.home_position(tuple(enu_to_geodetic(home, self.origin_lla)), home)
 
     def _report(self, t: Transition | Reached) -> None:
+        flown = self._is_loaded(self.executive.flown)
         if isinstance(t, Reached):
-            if t.seq < len(self.missions.mission):
-                if t.seq > self.missions.current_seq:  # items passed without a position (takeoff, speed)
-                    self._send(self.missions.set_current(t.seq))
+            if flown:  # the items between the current one and this one were passed: reached too
                 self._send(self.missions.reached(t.seq))
+                self._pass_done_items()
             return
         severity = mavlink.MAV_SEVERITY_INFO if t.accepted else mavlink.MAV_SEVERITY_WARNING
         self.say(severity, t.reason if t.accepted else f"refused: {t.reason}")
+        if t.accepted and t.mode is Mode.MISSION and flown:
+            self._mission_started()
         if t.accepted and t.mode is Mode.ARMED:
             home = self._home_message()
             if home is not None:

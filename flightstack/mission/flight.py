@@ -15,7 +15,10 @@ What each mode flies (a phase is a piece of trajectory, or a hold at the last po
 * START (MISSION): straight to the mission's first waypoint (after a brake if the reference
   moves: a START in MISSION flies on from a new current item), then each leg of the planned
   mission (``semantics.py``: legs, holds, speeds), reporting each waypoint reached within
-  its acceptance radius; at the end HOLD, LAND or RTL as the mission says.
+  its acceptance radius; at the end HOLD, LAND or RTL as the mission says. The mission's
+  LAND or RTL item is reported reached at the touchdown that ends it (PX4's
+  ``MissionBlock::is_mission_item_reached``: a NAV_LAND is reached when landed), unless a
+  command took over before.
 * HOLD: stop (a smooth brake if the reference is moving, ``trajectory/moves.Stop``), hover.
 * LAND: stop, descend at ``descent_speed_m_s`` to ``slow_alt_m`` above home, then at
   ``land_speed_m_s`` towards 1 m below the ground, until touchdown is detected; DISARMED.
@@ -179,8 +182,11 @@ class FlightExecutive:
         self._mission_tables: list[ReferenceTable] = []
         self._pieces: list[Piece] = []
         self._targets: list[Waypoint] = []
+        self.flown: PlannedMission | None = None
+        """the mission the last START flies (or flew); ``mission`` may have been replaced since"""
         self._start_after_takeoff = False
-        self._flying_end = "hold"
+        self._ending_seq: int | None = None
+        """the seq of the mission's LAND or RTL item while the landing it began is flown"""
         self._home_yaw = 0.0
         self._hold_until: int | None = None
         self._touchdown_since: tuple[int, float] | None = None
@@ -198,6 +204,16 @@ class FlightExecutive:
         if self.phase is None:
             raise RuntimeError(f"no reference in {self.mode.value}: the vehicle is not flying")
         return self.phase.table.at(time_s - self.phase.start_usec * 1e-6)
+
+    @property
+    def executing(self) -> PlannedMission | None:
+        """The mission being executed: the one flown in MISSION or in the LAND or RTL that ends it, or the one a
+        START given on the ground flies after its takeoff; None in every other case."""
+        if self.mode is Mode.MISSION or self._ending_seq is not None:
+            return self.flown
+        if self.mode is Mode.TAKEOFF and self._start_after_takeoff:
+            return self.mission
+        return None
 
     def set_mission(self, mission: PlannedMission | None) -> None:
         """The mission START flies (its references are computed now: the expensive part)."""
@@ -266,7 +282,7 @@ class FlightExecutive:
 
     def _fly_mission(self, apply_usec: int, transit: bool = True) -> None:
         m, s = self.mission, self.settings
-        self._flying_end = m.end  # a mission uploaded meanwhile is the next START's, not this flight's end
+        self.flown = m  # a mission uploaded meanwhile is the next START's, not this flight's
         pieces: list[Piece] = []
         start_yaw = m.start.yaw_rad
         if transit:  # from where the reference stops (it moves when the mission restarts mid-flight)
@@ -312,6 +328,7 @@ class FlightExecutive:
         if not t.accepted:
             return t
         self.mode = t.mode
+        self._ending_seq = None  # a command takes over the mission's own landing
         if event is Event.ARM:
             self.home, self._home_yaw, self.finished = np.array(state.pos, float), float(state.euler[2]), False
         elif event is Event.DISARM:
@@ -353,6 +370,9 @@ class FlightExecutive:
         if self.phase is not None and apply_usec >= self.phase.end_usec:
             done += self._phase_ended(state, time_usec)
         if self.mode in (Mode.LAND, Mode.RTL) and self._touched_down(state):
+            if self._ending_seq is not None:  # the mission's LAND or RTL item is done
+                done.append(Reached(self._ending_seq, time_usec))
+                self._ending_seq = None
             done.append(self._apply(Event.TOUCHDOWN))
             self.phase, self.finished = None, True
         return done
@@ -365,7 +385,9 @@ class FlightExecutive:
     def _reached(self, state: State, time_usec: int) -> list[Reached]:
         out = []
         while self._targets and np.linalg.norm(state.pos - self._targets[0].pos) <= self._targets[0].radius_m:
-            out.append(Reached(self._targets.pop(0).seq, time_usec))
+            seq = self._targets.pop(0).seq
+            if seq != self.flown.end_seq:  # the NAV_LAND's point: the item is reached at the touchdown
+                out.append(Reached(seq, time_usec))
         return out
 
     def _phase_ended(self, state: State, time_usec: int) -> list[Transition]:
@@ -384,9 +406,10 @@ class FlightExecutive:
         elif self.mode is Mode.MISSION:
             self._targets = []
             done.append(self._apply(Event.MISSION_DONE))
-            end = self._flying_end
+            end = self.flown.end
             if end in ("land", "rtl"):
                 done.append(self.command(Event.LAND if end == "land" else Event.RTL, state, time_usec))
+                self._ending_seq = self.flown.end_seq
             elif self.autostart:
                 self._hold_until = apply_usec + self._whole_periods(self.settings.settle_s)
         elif (self.mode is Mode.HOLD and self.autostart and self.home is not None and self._hold_until is not None

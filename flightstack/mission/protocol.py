@@ -3,17 +3,20 @@
 :class:`MissionServer` has no socket, no clock and no thread: the vehicle hands it every decoded
 MAVLink message with the time it arrived (:meth:`MissionServer.handle`), calls
 :meth:`MissionServer.poll` regularly for the timeouts, and sends whatever message objects they
-return (each addressed to its partner, or broadcast for STATUSTEXT and MISSION_CURRENT) with its
+return (each addressed to its partner; STATUSTEXT, MISSION_CURRENT, MISSION_ITEM_REACHED: broadcast) with its
 own MAVLink encoder, whose source ids must be the server's ``system_id`` and ``component_id``.
 
 Transactions (https://mavlink.io/en/services/mission.html), one at a time, each with one partner
 (the sender's system and component id):
 
 * **upload**: MISSION_COUNT -> MISSION_REQUEST_INT(0) ... MISSION_ITEM_INT(n-1) -> MISSION_ACK.
-  Items are requested in order. An item whose seq is not the one requested (a duplicate of one
-  already stored, or out of order) is ignored; only the timeout re-requests: after
-  ``timeout_s`` without the requested item the request is sent again, up to ``retries`` times,
-  then the upload is given up with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED and a STATUSTEXT.
+  Items are requested in order. After ``item_timeout_s`` (250 ms) without the requested item the
+  request is sent again; an item with another seq is dropped and the requested one re-requested
+  at once ("If an item is received out-of-sequence the expected item should be re-requested by
+  the vehicle (the out-of-sequence item is dropped)"), except a duplicate of the item just
+  stored, which is only dropped (its request crossed it). Each re-request counts against
+  ``retries`` (5), reset by every stored item; with none left the upload is given up with
+  MISSION_ACK MAV_MISSION_OPERATION_CANCELLED and a STATUSTEXT.
   Each item is checked on arrival (:func:`~flightstack.mission.items.validate_item`), the whole
   mission when the last one is in (:func:`~flightstack.mission.items.validate_mission`), then the
   injected ``check`` (the planner's feasibility verdict). MISSION_COUNT with count 0 clears.
@@ -21,9 +24,26 @@ Transactions (https://mavlink.io/en/services/mission.html), one at a time, each 
   (the deprecated MISSION_REQUEST is answered with MISSION_ITEM_INT too), ended by the partner's
   MISSION_ACK. The partner is the side waiting, so the server re-sends nothing here; it forgets the
   download after ``timeout_s * (retries + 1)`` without a request (the partner's whole retry window).
+  Each item goes out with ``current`` 1 on the vehicle's current item, 0 on the others ("When
+  downloading, whether the item is the current mission item").
 * **clear**: MISSION_CLEAR_ALL -> MISSION_ACK (MAV_MISSION_TYPE_ALL clears the mission too, the
   only type held here).
-* MISSION_SET_CURRENT -> MISSION_CURRENT (not a transaction; see :meth:`MissionServer.handle`).
+* **set current**: MISSION_SET_CURRENT (or the command MAV_CMD_DO_SET_MISSION_CURRENT, which the
+  vehicle hands to :meth:`MissionServer.request_current`) -> MISSION_CURRENT, or on failure a
+  STATUSTEXT and MISSION_CURRENT with the unchanged seq; the spec says the vehicle "must
+  broadcast" either, so neither names a partner. Not a transaction: it is served while one runs.
+
+MISSION_CURRENT (streamed by :meth:`MissionServer.mission_current`, and sent on every change) has
+``total`` UINT16_MAX with no mission (common.xml: "0: Not supported, UINT16_MAX if no mission is
+present on the vehicle"), ``mission_state`` from MISSION_STATE and ``mission_mode`` 1 while the
+vehicle executes the mission, 2 when it does not ("0: Unknown, 1: In mission mode, 2: Suspended
+(not in mission mode)"), as the injected ``executing`` says (0 without it). ``mission_state``:
+NO_MISSION, NOT_STARTED (nothing reached, not executing), ACTIVE (executing, or without
+``executing``: something reached), PAUSED (something reached, not executing: PX4's
+``get_mission_state`` in src/modules/mavlink/mavlink_mission.cpp says PAUSED in its hold,
+AUTO_LOITER) and COMPLETE (the last item reached). MISSION_ITEM_REACHED (:meth:`MissionServer.reached`)
+goes to everyone too ("The vehicle must broadcast a MISSION_ITEM_REACHED message whenever a new
+mission item is reached").
 
 Every refusal sends a STATUSTEXT (severity error, or warning for "busy") saying why, then the
 MISSION_ACK with the fitting MAV_MISSION_RESULT; texts longer than STATUSTEXT's 50 characters go
@@ -45,8 +65,9 @@ Where the spec leaves it open, decided here:
 * Item requests outside a transaction are served from the accepted mission (the partner's
   download may have been forgotten while it still retried); a requested seq beyond the mission
   gets MAV_MISSION_INVALID_SEQUENCE.
-* MISSION_SET_CURRENT with a seq outside the mission: a STATUSTEXT warning and MISSION_CURRENT
-  with the unchanged seq (the message has no ACK).
+* MISSION_SET_CURRENT with a seq outside the mission, or one the injected ``check_current``
+  refuses (the vehicle cannot fly on from there): a STATUSTEXT warning saying why and
+  MISSION_CURRENT with the unchanged seq (the message has no ACK).
 * A ``check`` callback refusing a plan the vehicle cannot fly should use MAV_MISSION_INVALID
   with the seq of the first item at fault (or None for the whole plan); a rejection carrying
   MAV_MISSION_ACCEPTED is turned into MAV_MISSION_ERROR.
@@ -57,7 +78,7 @@ Where the spec leaves it open, decided here:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -66,6 +87,8 @@ from flightstack.mission.items import MissionItem, MissionLimits, MissionRejecti
 
 MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | None]
 """the vehicle's own verdict on a structurally valid mission: None to accept, a rejection to refuse"""
+CurrentCheck = Callable[[int], str | None]
+"""the vehicle's own verdict on making an item of the mission current: None to accept, else why not"""
 
 Partner = tuple[int, int]
 """(system id, component id) of the other end of a transaction"""
@@ -80,6 +103,20 @@ MISSION_MESSAGES = frozenset({
 """the message types :meth:`MissionServer.handle` acts on (everything else is ignored)"""
 
 _MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+
+# https://mavlink.io/en/services/mission.html#timeout: "The recommended timeout values before resending, and the
+# number of retries are: Timeout (default): 1500 ms; Timeout (mission items): 250 ms; Retries (max): 5"
+TIMEOUT_S = 1.5
+"""the spec's default timeout [s] (a wait for anything but a mission item)"""
+ITEM_TIMEOUT_S = 0.25
+"""the spec's timeout [s] for a mission item: the vehicle re-requests an upload item after it"""
+RETRIES = 5
+"""the spec's most retries of one request"""
+
+NO_MISSION_TOTAL = 0xFFFF
+"""MISSION_CURRENT.total with no mission (UINT16_MAX; 0 would mean "not supported")"""
+MISSION_MODE_UNKNOWN, MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 0, 1, 2
+"""MISSION_CURRENT.mission_mode (common.xml: "0: Unknown, 1: In mission mode, 2: Suspended (not in mission mode)")"""
 
 
 @dataclass
@@ -112,24 +149,32 @@ class MissionServer:
     """The vehicle's mission store and the vehicle end of the mission protocol (pure: no I/O, no clock).
 
     ``system_id``/``component_id`` are the vehicle's own; ``check`` is called with the complete,
-    structurally valid mission before it is accepted; ``limits`` (None: the default
-    :class:`MissionLimits`) and ``home`` (lat [deg], lon [deg], alt [m AMSL], or None; an attribute
-    the vehicle may update) feed the validation;
-    ``timeout_s`` [s] and ``retries`` are the protocol's (1.5 s and 5 by the spec);
+    structurally valid mission before it is accepted, ``check_current`` with the seq a ground station
+    asks to make current (in the mission) before it is made so; ``executing`` says whether the
+    vehicle is executing the mission now (MISSION_CURRENT's ``mission_mode`` and ``mission_state``);
+    ``limits`` (None: the default :class:`MissionLimits`) and ``home`` (lat [deg], lon [deg], alt
+    [m AMSL], or None; an attribute the vehicle may update) feed the validation;
+    ``timeout_s`` [s], ``item_timeout_s`` [s] and ``retries`` are the protocol's, by default the spec's
+    (:data:`TIMEOUT_S`, :data:`ITEM_TIMEOUT_S`, :data:`RETRIES`);
     ``stream_period_s`` [s] is the period of :meth:`mission_current`.
     """
 
     def __init__(self, system_id: int = 1, component_id: int = 1, *, check: MissionCheck | None = None,
+                 check_current: CurrentCheck | None = None, executing: Callable[[], bool] | None = None,
                  limits: MissionLimits | None = None, home: Sequence[float] | None = None,
-                 timeout_s: float = 1.5, retries: int = 5, stream_period_s: float = 1.0):
-        if not timeout_s > 0.0 or retries < 0 or not stream_period_s > 0.0:
-            raise ValueError("timeout_s and stream_period_s must be > 0 and retries >= 0")
+                 timeout_s: float = TIMEOUT_S, item_timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES,
+                 stream_period_s: float = 1.0):
+        if not (timeout_s > 0.0 and item_timeout_s > 0.0 and stream_period_s > 0.0) or retries < 0:
+            raise ValueError("timeout_s, item_timeout_s and stream_period_s must be > 0 and retries >= 0")
         self.system_id = system_id
         self.component_id = component_id
         self.check = check
+        self.check_current = check_current
+        self.executing = executing
         self.limits = MissionLimits() if limits is None else limits
         self.home = home
         self.timeout_s = float(timeout_s)
+        self.item_timeout_s = float(item_timeout_s)
         self.retries = int(retries)
         self.stream_period_s = float(stream_period_s)
         self._mission: tuple[MissionItem, ...] = ()
@@ -176,12 +221,26 @@ class MissionServer:
 
     @property
     def mission_state(self) -> int:
-        """MISSION_STATE: NO_MISSION, NOT_STARTED (nothing reached yet), ACTIVE or COMPLETE (last item reached)"""
+        """MISSION_STATE: NO_MISSION; COMPLETE (last item reached); ACTIVE while executing; else PAUSED once an
+        item was reached, NOT_STARTED before (without ``executing``: ACTIVE once an item was reached)"""
         if not self._mission:
             return mavlink.MISSION_STATE_NO_MISSION
         if len(self._mission) - 1 in self._reached:
             return mavlink.MISSION_STATE_COMPLETE
-        return mavlink.MISSION_STATE_ACTIVE if self._reached else mavlink.MISSION_STATE_NOT_STARTED
+        executing = None if self.executing is None else self.executing()
+        if executing:
+            return mavlink.MISSION_STATE_ACTIVE
+        if not self._reached:
+            return mavlink.MISSION_STATE_NOT_STARTED
+        return mavlink.MISSION_STATE_ACTIVE if executing is None else mavlink.MISSION_STATE_PAUSED
+
+    @property
+    def mission_mode(self) -> int:
+        """MISSION_CURRENT.mission_mode: IN_MISSION while executing, SUSPENDED otherwise, UNKNOWN without
+        ``executing``"""
+        if self.executing is None:
+            return MISSION_MODE_UNKNOWN
+        return MISSION_MODE_IN_MISSION if self.executing() else MISSION_MODE_SUSPENDED
 
     # --- the vehicle's own calls ------------------------------------------------------------------------------------
 
@@ -193,17 +252,20 @@ class MissionServer:
         return [self._current_message()]
 
     def reached(self, seq: int) -> list:
-        """The vehicle reached item ``seq``: [MISSION_ITEM_REACHED] and, on a change, MISSION_CURRENT.
+        """The vehicle reached item ``seq``: MISSION_ITEM_REACHED and, on a change, MISSION_CURRENT.
 
+        The vehicle flies the items in order, so reaching an item after the current one passes
+        every item from the current one to it: each gets its MISSION_ITEM_REACHED, in order.
         Reaching the current item makes the next one current; reaching the last completes the
         mission. ValueError if ``seq`` is out of range.
         """
         self._require_seq(seq)
         before = (self._current_seq, self.mission_state)
-        self._reached.add(seq)
-        if seq == self._current_seq and seq + 1 < len(self._mission):
-            self._current_seq = seq + 1
-        out = [mavlink.MAVLink_mission_item_reached_message(seq)]
+        passed = range(self._current_seq, seq + 1) if seq > self._current_seq else (seq,)
+        self._reached.update(passed)
+        if seq >= self._current_seq:  # the next one, or the last one stays current
+            self._current_seq = min(seq + 1, len(self._mission) - 1)
+        out = [mavlink.MAVLink_mission_item_reached_message(s) for s in passed]
         if (self._current_seq, self.mission_state) != before:
             out.append(self._current_message())
         return out
@@ -230,7 +292,7 @@ class MissionServer:
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mission_type = getattr(msg, "mission_type", _MISSION)
         if kind == "MISSION_SET_CURRENT":
-            return self._on_set_current(msg.seq)
+            return self.request_current(msg.seq)[1]
         if kind == "MISSION_ACK":
             return self._on_ack(src, msg.type)
         if kind == "MISSION_CLEAR_ALL":
@@ -261,17 +323,28 @@ class MissionServer:
         idle download. Returns the messages to send."""
         self._expire(now_s)
         up = self._transfer
-        if not isinstance(up, _Upload) or now_s - up.last_request_s < self.timeout_s:
+        if not isinstance(up, _Upload) or now_s - up.last_request_s < self.item_timeout_s:
             return []
-        seq = len(up.items)
-        if up.retries_used < self.retries:
-            up.retries_used += 1
-            up.last_request_s = now_s
-            return [self._request(up.partner, seq)]
-        self._transfer = None
-        return self._refuse(up.partner, MissionRejection(
-            mavlink.MAV_MISSION_OPERATION_CANCELLED, seq,
-            f"Mission upload timed out at item {seq} of {up.count}; old mission kept."))
+        return self._request_again(up, now_s)
+
+    def request_current(self, seq: int) -> tuple[bool, list]:
+        """A ground station asks for item ``seq`` to be the current one (MISSION_SET_CURRENT, or the vehicle's
+        MAV_CMD_DO_SET_MISSION_CURRENT): (made current, the messages to broadcast).
+
+        Made current: [MISSION_CURRENT] (sent "whether or not the mission number changed"). Refused
+        (``seq`` not in the mission, or ``check_current`` says why not): a STATUSTEXT warning and
+        MISSION_CURRENT with the unchanged seq.
+        """
+        if not 0 <= seq < len(self._mission):
+            rejection = MissionRejection(mavlink.MAV_MISSION_INVALID_SEQUENCE, seq,
+                                         f"Cannot make item {seq} current: mission has {len(self._mission)}.")
+        else:
+            reason = None if self.check_current is None else self.check_current(seq)
+            if reason is None:
+                return True, self.set_current(seq)
+            rejection = MissionRejection(mavlink.MAV_MISSION_INVALID, seq, reason)
+        self._last_rejection = rejection
+        return False, [*self._statustext(mavlink.MAV_SEVERITY_WARNING, rejection.message), self._current_message()]
 
     # --- transactions -----------------------------------------------------------------------------------------------
 
@@ -306,7 +379,9 @@ class MissionServer:
                 return list(lg.reply)  # the final ACK was lost: say it again
             return []
         if msg.seq != len(up.items):
-            return []  # a duplicate or out of order: ignored, the timeout re-requests
+            if msg.seq == len(up.items) - 1:
+                return []  # a duplicate of the item just stored: its request is on its way already
+            return self._request_again(up, now_s)  # devguide: out of sequence, "re-requested by the vehicle"
         item = MissionItem.from_message(msg)
         bad = validate_item(item, self.limits, self.home)
         if bad is None and len(up.items) + 1 < up.count:
@@ -354,7 +429,7 @@ class MissionServer:
             return self._refuse(src, MissionRejection(
                 mavlink.MAV_MISSION_INVALID_SEQUENCE, seq,
                 f"Item {seq} requested; the mission has {len(mission)}."))
-        return [mission[seq].to_message(*src)]
+        return [replace(mission[seq], current=int(seq == self._current_seq)).to_message(*src)]
 
     def _on_ack(self, src: Partner, result: int) -> list:
         t = self._transfer
@@ -364,12 +439,18 @@ class MissionServer:
             self._transfer = None
         return []
 
-    def _on_set_current(self, seq: int) -> list:
-        if 0 <= seq < len(self._mission):
-            return self.set_current(seq)
-        text = f"Cannot make item {seq} current: mission has {len(self._mission)}."
-        self._last_rejection = MissionRejection(mavlink.MAV_MISSION_INVALID_SEQUENCE, seq, text)
-        return [*self._statustext(mavlink.MAV_SEVERITY_WARNING, text), self._current_message()]
+    def _request_again(self, up: _Upload, now_s: float) -> list:
+        """Re-request the awaited item, using up one retry; with none left, give the upload up."""
+        seq = len(up.items)
+        if up.retries_used < self.retries:
+            up.retries_used += 1
+            up.last_request_s = now_s
+            return [self._request(up.partner, seq)]
+        self._transfer = None
+        return self._refuse(up.partner, MissionRejection(
+            mavlink.MAV_MISSION_OPERATION_CANCELLED, seq,
+            f"Mission upload gave up: item {seq} of {up.count} not received after {self.retries + 1} requests; "
+            "old mission kept."))
 
     def _clear(self, src: Partner, mission_type: int) -> list:
         if self._mission:
@@ -416,7 +497,8 @@ class MissionServer:
         return mavlink.MAVLink_mission_ack_message(partner[0], partner[1], result, mission_type)
 
     def _current_message(self):
-        return mavlink.MAVLink_mission_current_message(self._current_seq, len(self._mission), self.mission_state, 0)
+        total = len(self._mission) if self._mission else NO_MISSION_TOTAL
+        return mavlink.MAVLink_mission_current_message(self._current_seq, total, self.mission_state, self.mission_mode)
 
     def _refuse(self, partner: Partner, rejection: MissionRejection, *, mission_type: int = _MISSION,
                 severity: int = mavlink.MAV_SEVERITY_ERROR) -> list:

@@ -95,7 +95,9 @@ def test_a_bad_mission_is_refused_and_the_old_one_stays(stack, tmp_path):
     refused = gcs(link, "mission", "upload", str(bad))
     assert refused.returncode == 1 and "MAV_MISSION_UNSUPPORTED" in refused.stderr
     assert gcs(link, "mission", "download", str(back)).returncode == 0
-    assert as_wire(read_mission_file(back)) == as_wire(read_mission_file(good))
+    # downloaded items carry current 1 on the vehicle's current item, item 0 after an upload (mission protocol)
+    expected = [dataclasses.replace(it, current=int(it.seq == 0)) for it in read_mission_file(good)]
+    assert as_wire(read_mission_file(back)) == as_wire(expected)
     cusp = tmp_path / "cusp.waypoints"
     cusp.write_text("QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t2\t1\n1\t0\t4\t16\t0\t0\t0\tnan\t3\t0\t2\t1\n"
                     "2\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t2\t1\n")

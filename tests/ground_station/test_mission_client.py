@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -24,6 +25,11 @@ def mission(n: int, z0: float = 10.0) -> list[MissionItem]:
                           param2=0.5, param4=float(i % 360), x=LAT_E7 + 37 * i, y=LON_E7 - 11 * i, z=z0 + 0.25 * i)
               for i in range(1, n)]
     return items[:n]
+
+
+def downloaded(items: list[MissionItem], current_seq: int = 0) -> list[MissionItem]:
+    """``items`` as a download gives them: ``current`` 1 on the vehicle's current item only."""
+    return [replace(it, current=int(it.seq == current_seq)) for it in items]
 
 
 def client_for(link: MemoryLink, **kw) -> MissionClient:
@@ -62,11 +68,12 @@ def test_upload_download_set_current_clear():
     assert server.mission == tuple(items) and server.version == 1
     assert up == [(i, 12) for i in range(13)]
     got = client.download(progress=lambda done, total: down.append((done, total)))
-    assert got == items and down == [(i, 12) for i in range(13)]
+    assert got == downloaded(items) and down == [(i, 12) for i in range(13)]
     assert kinds(link.up, "MISSION_ACK", type=mavlink.MAV_MISSION_ACCEPTED)  # the download ends with our ACK
     assert not server.busy
     client.set_current(7)
     assert server.current_seq == 7
+    assert client.download() == downloaded(items, current_seq=7)
     client.clear()
     assert server.mission == () and server.version == 2
     assert client.download() == []
@@ -143,9 +150,33 @@ def test_lost_request_in_a_download_is_sent_again():
     server = MissionServer(1, 1)
     client_for(MemoryLink(server)).upload(mission(4))
     link = MemoryLink(server, fault=Once("up", "MISSION_REQUEST_INT", seq=1))
-    assert client_for(link).download() == mission(4)
+    assert client_for(link).download() == downloaded(mission(4))
     assert len(kinds(link.up, "MISSION_REQUEST_INT", seq=1)) == 2
     assert len(kinds(link.up, "MISSION_REQUEST_INT", seq=2)) == 1
+    assert link.now_s == pytest.approx(0.25)  # the spec's item timeout: "Timeout (mission items): 250 ms"
+
+
+@pytest.mark.timeout(20)
+def test_an_out_of_sequence_item_in_a_download_is_requested_again_at_once():
+    """devguide, download: "If an item is received out-of-sequence the expected item should be re-requested by the
+    GCS (the out-of-sequence item is dropped)"."""
+    server = MissionServer(1, 1)
+    items = mission(5)
+    client_for(MemoryLink(server)).upload(items)
+    link = MemoryLink(server)
+
+    def fault(direction, msg):  # a stale item 0, held back by the link, arrives just before item 3
+        if direction == "down" and msg.get_type() == "MISSION_ITEM_INT" and msg.seq == 3 and not fault.done:
+            fault.done = True
+            link.to_gcs([replace(items[0], current=1).to_message(255, 190)])
+        return 1
+    fault.done = False
+
+    link.fault = fault
+    assert client_for(link).download() == downloaded(items)
+    # item 3 requested again at once; its first answer completes it, the second is a repeat and dropped
+    assert [m.seq for m in kinds(link.up, "MISSION_REQUEST_INT")] == [0, 1, 2, 3, 3, 4]
+    assert link.now_s == 0.0  # no timeout waited
 
 
 @pytest.mark.timeout(20)
@@ -153,7 +184,7 @@ def test_duplicates_are_ignored():
     server = MissionServer(1, 1)
     client_for(MemoryLink(server)).upload(mission(6))
     link = MemoryLink(server, fault=lambda d, m: 2 if d == "down" and m.get_type() == "MISSION_ITEM_INT" else 1)
-    assert client_for(link).download() == mission(6)
+    assert client_for(link).download() == downloaded(mission(6))
     assert [m.seq for m in kinds(link.up, "MISSION_REQUEST_INT")] == [0, 1, 2, 3, 4, 5]  # no extra request
     link = MemoryLink(server, fault=lambda d, m: 2 if d == "down" else 1)  # every request twice in an upload
     client_for(link).upload(mission(6, z0=20.0))
@@ -283,7 +314,7 @@ def test_over_udp():
             client = MissionClient(conn, 1, 1)
             items = mission(25)
             client.upload(items)
-            assert client.download() == items
+            assert client.download() == downloaded(items)
             client.set_current(4)
             with vehicle.lock:
                 assert server.mission == tuple(items) and server.current_seq == 4
@@ -301,17 +332,17 @@ def test_over_udp():
 @pytest.mark.timeout(150)
 def test_through_a_lossy_link_twenty_times_out_of_twenty():
     timeout_s = 0.05  # short, so that the losses cost little wall time; the logic is the spec's, 5 retries
-    server = MissionServer(1, 1, timeout_s=timeout_s, retries=5)
+    server = MissionServer(1, 1, timeout_s=timeout_s, item_timeout_s=timeout_s, retries=5)
     with VehicleLoop(server) as vehicle, LossyProxy(vehicle.port, rate=0.2, seed=20240611) as proxy:
         conn = mavlink2_connection(f"udpout:127.0.0.1:{proxy.port}", source_system=255)
         try:
-            client = MissionClient(conn, 1, 1, timeout_s=timeout_s, retries=5)
+            client = MissionClient(conn, 1, 1, timeout_s=timeout_s, item_timeout_s=timeout_s, retries=5)
             for run in range(20):
                 items = mission(100, z0=5.0 + run)
                 client.upload(items)
                 with vehicle.lock:
                     assert server.mission == tuple(items), run
-                assert client.download() == items, run
+                assert client.download() == downloaded(items), run
         finally:
             conn.close()
     assert vehicle.error is None and proxy.error is None

@@ -49,9 +49,28 @@ def test_command_int_takes_its_altitude_from_z():
     (mavlink.MAV_CMD_MISSION_START, (3.0,), "first item only"),
     (mavlink.MAV_CMD_DO_SET_MODE, (0.0, 3.0), "custom mode"),
     (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1.0), "cannot be set"),
+    (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (-2.0,), "item number or -1"),
+    (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (1.5,), "item number or -1"),
+    (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (math.nan,), "item number or -1"),
+    (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (2.0, 0.5), "reset) must be 0 or 1"),
 ])
 def test_bad_parameters_are_refused_with_a_reason(command, params, words):
     assert words in decode_command(long(command, *params)).refusal
+
+
+@pytest.mark.parametrize("command_int", [False, True])
+def test_set_mission_current_asks_for_its_item(command_int):
+    """common.xml MAV_CMD_DO_SET_MISSION_CURRENT: p1 the item, -1 the current one; p2 reset 0 or 1."""
+    for params, seq in (((3.0,), 3), ((0.0, 1.0), 0), ((-1.0, 0.0), -1)):
+        p = list(params) + [0.0] * (4 - len(params))
+        if command_int:
+            msg = mavlink.MAVLink_command_int_message(1, 1, mavlink.MAV_FRAME_MISSION,
+                                                      mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0, 0, *p, 0, 0, 0.0)
+            msg = new_link(255, 190).parse_buffer(msg.pack(new_link(255, 190)))[0]
+        else:
+            msg = long(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, *params)
+        req = decode_command(msg)
+        assert (req.mission_seq, req.event, req.refusal, req.unsupported) == (seq, None, None, False)
 
 
 def test_requests_and_unknown_commands():

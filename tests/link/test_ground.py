@@ -26,15 +26,16 @@ P = VehicleParams()
 
 
 class FakeEndpoint:
-    """Messages in as a ground station (system 255) would send them; what the vehicle sends, collected."""
+    """Messages in as a ground station (system 255) would send them; what the vehicle sends, collected with the
+    link it went to (None: every link)."""
 
     def __init__(self):
         self.gcs = new_link(255, 190)
-        self.inbox, self.sent = [], []
+        self.inbox, self.sent, self.links = [], [], []
         self.lost = False
 
-    def give(self, msg):
-        self.inbox.append((0, new_link(255, 190).parse_buffer(msg.pack(self.gcs))[0]))
+    def give(self, msg, link=0):
+        self.inbox.append((link, new_link(255, 190).parse_buffer(msg.pack(self.gcs))[0]))
 
     def poll(self):
         out, self.inbox = self.inbox, []
@@ -42,6 +43,7 @@ class FakeEndpoint:
 
     def send(self, msg, link=None):
         self.sent.append(msg)
+        self.links.append(link)
         return 1
 
     def gcs_lost(self, now_s, timeout_s):
@@ -49,6 +51,13 @@ class FakeEndpoint:
 
     def of(self, kind):
         return [m for m in self.sent if m.get_type() == kind]
+
+    def links_of(self, kind):
+        return [link for m, link in zip(self.sent, self.links, strict=True) if m.get_type() == kind]
+
+    def clear(self):
+        self.sent.clear()
+        self.links.clear()
 
 
 class Rig:
@@ -60,16 +69,34 @@ class Rig:
         self.ground = GroundLink(self.endpoint, self.vehicle, ParameterStore(Config()))
         self.world = World(P, (0.0, 0.0, 0.0), noise=SensorNoise(), seed=3, airborne=False)
         self.now = 0.0
+        self.events = []
+        """the reasons of every transition and reached item, commanded or automatic"""
 
     def tick(self, n=1):
         for _ in range(n):
             m = self.world.sample()
             state = state_from_measurement(m)
-            self.ground.before_tick(m, state, self.now)
+            made = self.ground.before_tick(m, state, self.now)
             out = self.vehicle.tick(m)
             self.ground.after_tick(m, state, out, self.now)
+            self.events += [t.reason for t in (*made, *out.transitions)]
             self.world.advance(4000, out.rotor_speed)
             self.now += 0.004
+
+    def until(self, done, max_s, what):
+        for _ in range(round(max_s / 0.004)):
+            self.tick()
+            if done():
+                return
+        raise AssertionError(f"no {what} within {max_s:g} s")
+
+    def reached(self):
+        return [m.seq for m in self.endpoint.of("MISSION_ITEM_REACHED")]
+
+    def current(self):
+        """the latest MISSION_CURRENT as (seq, total, mission_state, mission_mode)"""
+        msg = self.endpoint.of("MISSION_CURRENT")[-1]
+        return msg.seq, msg.total, msg.mission_state, msg.mission_mode
 
     def command(self, cmd, *params):
         p = list(params) + [0.0] * (7 - len(params))
@@ -79,6 +106,7 @@ class Rig:
 
     def upload(self, items):
         """The ground station's side of an upload, item by item as the vehicle requests them."""
+        self.endpoint.clear()
         self.endpoint.give(mavlink.MAVLink_mission_count_message(1, 1, len(items), 0))
         for _ in range(len(items) + 5):
             self.tick()
@@ -86,7 +114,7 @@ class Rig:
             if acks:
                 return acks[-1].type
             req = self.endpoint.of("MISSION_REQUEST_INT")[-1]
-            self.endpoint.sent.clear()
+            self.endpoint.clear()
             self.endpoint.give(items[req.seq].to_message(1, 1))
         raise AssertionError("no MISSION_ACK")
 
@@ -107,7 +135,7 @@ def test_a_feasible_mission_is_accepted_and_an_infeasible_one_refused_keeping_th
     assert rig.upload(good) == mavlink.MAV_MISSION_ACCEPTED
     first = rig.executive.mission
     assert first is not None and np.allclose(first.start.pos, [0, 0, 2])
-    rig.endpoint.sent.clear()
+    rig.endpoint.clear()
     cusp = [wp(0, 0, 0, 2), wp(1, 3, 0, 2), wp(2, 0, 0, 2)]  # there and straight back: no spline flies it
     assert rig.upload(cusp) == mavlink.MAV_MISSION_INVALID
     assert "mission refused" in texts(rig.endpoint) and "turns back" in texts(rig.endpoint)
@@ -198,3 +226,164 @@ def test_set_current_in_flight_goes_on_to_that_item_skipping_the_ones_between():
     assert reached == [0, 1, 3]  # item 2 skipped
     assert np.linalg.norm(rig.world.plant.pos - [0.0, 3.0, 2.5]) < 0.05  # hovering at item 3
     assert rig.endpoint.of("MISSION_CURRENT")[-1].seq == 3
+
+
+def item(seq, command, x=0.0, y=0.0, z=0.0, frame=mavlink.MAV_FRAME_LOCAL_ENU, **params):
+    return MissionItem(seq, frame, command, x=round(x * 1e4), y=round(y * 1e4), z=z, **params)
+
+
+SQUARE = [wp(0, 0, 0, 2), wp(1, 3, 0, 2), wp(2, 3, 3, 2), wp(3, 0, 3, 2.5)]
+
+
+def flying_square(rig, reached_seq=1):
+    """SQUARE uploaded, started on the ground, flown until item ``reached_seq`` is reached."""
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    rig.until(lambda: reached_seq in rig.reached(), 40.0, f"item {reached_seq} reached")
+
+
+@pytest.mark.timeout(120)
+def test_mission_messages_for_another_vehicle_change_nothing_and_set_current_answers_go_to_every_link():
+    """Point 4 and 5: only messages addressed to us act; MISSION_CURRENT after a set-current and its STATUSTEXT on
+    failure are broadcast (devguide, Set Current Mission Item: "the Drone must broadcast")."""
+    rig = Rig()
+    flying_square(rig)
+    ex = rig.executive
+    flown, phase, plan, events = ex.flown, ex.phase, ex.mission, len(rig.events)
+    rig.endpoint.clear()
+    for target in ((2, 1), (1, 2)):  # another vehicle, another component of this one
+        rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(*target, 3), link=1)
+        rig.endpoint.give(mavlink.MAVLink_mission_clear_all_message(*target, 0), link=1)
+        rig.tick()
+    assert ex.mode is Mode.MISSION and ex.flown is flown and ex.phase is phase and ex.mission is plan
+    assert rig.ground.missions.mission == tuple(SQUARE) and rig.ground.missions.current_seq == 2
+    assert not rig.endpoint.of("MISSION_ACK") and not rig.endpoint.of("STATUSTEXT")
+    assert rig.events[events:] == []  # no restart, nothing reached meanwhile
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 9), link=1)  # not in the mission
+    rig.tick()
+    assert texts(rig.endpoint) == "Cannot make item 9 current: mission has 4."
+    assert rig.endpoint.links_of("STATUSTEXT") == [None] and rig.endpoint.links_of("MISSION_CURRENT") == [None]
+    assert rig.current()[0] == 2 and ex.phase is phase  # unchanged
+    rig.endpoint.clear()
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 3), link=1)
+    rig.tick()
+    assert set(rig.endpoint.links_of("MISSION_CURRENT")) == {None}
+    answer = rig.endpoint.of("MISSION_CURRENT")[0]
+    assert (answer.seq, answer.total, answer.mission_state, answer.mission_mode) == (
+        3, 4, mavlink.MISSION_STATE_ACTIVE, 1)
+    assert ex.flown is not flown and ex.flown.start.seq == 3  # flying on to item 3
+
+
+@pytest.mark.timeout(120)
+def test_a_set_current_the_mission_cannot_fly_on_from_is_refused_before_it_is_made():
+    """Point 9: a set-current is made only when the mission plans from there, so what is reported is what is flown."""
+    rig = Rig()
+    mission = [wp(0, 0, 0, 2), wp(1, 3, 0, 2), item(2, mavlink.MAV_CMD_NAV_LAND, 3, 0)]
+    assert rig.upload(mission) == mavlink.MAV_MISSION_ACCEPTED
+    plan = rig.executive.mission
+    rig.endpoint.clear()
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 2))  # a LAND with no waypoint before
+    rig.tick()
+    assert "Cannot continue from item 2" in texts(rig.endpoint) and "NAV_LAND needs a waypoint" in texts(rig.endpoint)
+    assert rig.current()[0] == 0 and rig.ground.missions.current_seq == 0 and rig.executive.mission is plan
+    assert rig.endpoint.links_of("MISSION_CURRENT") == [None]
+
+
+@pytest.mark.timeout(60)
+def test_do_set_mission_current_does_what_the_message_does_with_an_ack():
+    """Point 8: MAV_CMD_DO_SET_MISSION_CURRENT; common.xml: "The command will ACK with MAV_RESULT_FAILED if the
+    sequence number is out of range (including if there is no mission item)"."""
+    rig = Rig()
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0) == mavlink.MAV_RESULT_FAILED  # no mission
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    rig.endpoint.clear()
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 2) == mavlink.MAV_RESULT_ACCEPTED
+    assert rig.current() == (2, 4, mavlink.MISSION_STATE_NOT_STARTED, 2)
+    assert rig.endpoint.links_of("MISSION_CURRENT") == [None] and rig.endpoint.links_of("COMMAND_ACK") == [0]
+    assert rig.executive.mission.start.seq == 2  # START flies on from item 2, as after MISSION_SET_CURRENT
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 4) == mavlink.MAV_RESULT_FAILED
+    assert "Cannot make item 4 current: mission has 4." in texts(rig.endpoint) and rig.current()[0] == 2
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, -1, 1) == mavlink.MAV_RESULT_ACCEPTED  # the current
+    assert rig.current()[0] == 2
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 1, 2) == mavlink.MAV_RESULT_DENIED  # reset: 0 or 1
+    rig.endpoint.clear()
+    rig.endpoint.give(mavlink.MAVLink_command_long_message(2, 1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0,
+                                                           1, 0, 0, 0, 0, 0, 0))  # for another vehicle
+    rig.tick()
+    assert not rig.endpoint.of("COMMAND_ACK") and rig.ground.missions.current_seq == 2
+
+
+@pytest.mark.timeout(180)
+def test_every_item_is_reached_and_a_mission_ending_in_rtl_completes():
+    """Point 6 and 2: MISSION_ITEM_REACHED for TAKEOFF, DO_CHANGE_SPEED and RTL too (devguide: "The vehicle must
+    broadcast a MISSION_ITEM_REACHED message whenever a new mission item is reached"), so the mission reaches
+    MISSION_STATE_COMPLETE; mission_mode 1 while it is executed, 2 otherwise."""
+    rig = Rig()
+    mission = [item(0, mavlink.MAV_CMD_NAV_TAKEOFF, z=2.0), wp(1, 2, 0, 2),
+               item(2, mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=1.0), wp(3, 2, 2, 2),
+               item(4, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)]
+    assert rig.upload(mission) == mavlink.MAV_MISSION_ACCEPTED
+    rig.tick(250)
+    assert rig.current() == (0, 5, mavlink.MISSION_STATE_NOT_STARTED, 2)
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    rig.tick(250)
+    assert rig.executive.mode is Mode.TAKEOFF and rig.reached() == []
+    assert rig.current() == (0, 5, mavlink.MISSION_STATE_ACTIVE, 1)  # the mission's takeoff is being flown
+    rig.until(lambda: 0 in rig.reached(), 20.0, "takeoff item reached")
+    assert rig.executive.mode is Mode.MISSION and rig.current()[0] == 1  # reached at the end of the climb
+    rig.until(lambda: 3 in rig.reached(), 40.0, "item 3 reached")
+    assert rig.reached() == [0, 1, 2, 3] and rig.current() == (4, 5, mavlink.MISSION_STATE_ACTIVE, 1)
+    rig.until(lambda: rig.executive.mode is Mode.RTL, 20.0, "RTL")
+    rig.tick(250)  # the 1 Hz stream: the RTL is the mission's item 4, being executed
+    assert rig.reached() == [0, 1, 2, 3] and rig.current() == (4, 5, mavlink.MISSION_STATE_ACTIVE, 1)
+    rig.until(lambda: rig.executive.mode is Mode.DISARMED, 60.0, "touchdown")
+    assert rig.reached() == [0, 1, 2, 3, 4]  # the RTL item at the touchdown that ends it
+    assert set(rig.endpoint.links_of("MISSION_ITEM_REACHED")) == {None}
+    assert rig.current() == (4, 5, mavlink.MISSION_STATE_COMPLETE, 2)  # landed: no longer executing it
+
+
+@pytest.mark.timeout(180)
+def test_a_repeated_mission_start_is_accepted_and_does_not_restart_the_mission():
+    """Point 7: what a lost COMMAND_ACK makes a client send; PX4's Commander accepts a switch to AUTO_MISSION while
+    in it."""
+    rig = Rig()
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    rig.tick(50)
+    assert rig.executive.mode is Mode.TAKEOFF
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED  # in the mission's takeoff
+    assert rig.executive.mode is Mode.TAKEOFF and rig.executive.executing is rig.executive.mission
+    rig.until(lambda: 1 in rig.reached(), 40.0, "item 1 reached")
+    ex = rig.executive
+    flown, phase, events = ex.flown, ex.phase, len(rig.events)
+    mission_mode = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.MISSION])
+    for cmd, params in ((mavlink.MAV_CMD_MISSION_START, ()), (mavlink.MAV_CMD_DO_SET_MODE, mission_mode)):
+        assert rig.command(cmd, *params) == mavlink.MAV_RESULT_ACCEPTED
+        assert ex.mode is Mode.MISSION and ex.flown is flown and ex.phase is phase
+    assert not any(e.startswith("start mission") for e in rig.events[events:])
+    assert rig.ground.missions.current_seq == 2 and rig.reached() == [0, 1]
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the mission")
+    assert rig.reached() == [0, 1, 2, 3]  # flown on, not from item 0 again
+
+
+@pytest.mark.timeout(180)
+def test_progress_after_a_mission_uploaded_in_flight_is_the_new_missions():
+    """Point 9: the flight goes on with the mission being flown; its items are not reported against the new one,
+    which shows as not started until START flies it."""
+    rig = Rig()
+    flying_square(rig)
+    new = [wp(0, 1, 1, 3), wp(1, 2, 1, 3), wp(2, 2, 2, 3)]
+    assert rig.upload(new) == mavlink.MAV_MISSION_ACCEPTED
+    assert "the mission being flown goes on" in texts(rig.endpoint)
+    assert rig.current() == (0, 3, mavlink.MISSION_STATE_NOT_STARTED, 2)
+    rig.endpoint.clear()
+    rig.until(lambda: "reached item 3" in rig.events, 40.0, "the old mission's item 3")
+    assert rig.reached() == [] and rig.current() == (0, 3, mavlink.MISSION_STATE_NOT_STARTED, 2)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED  # flies the new one
+    assert rig.current() == (0, 3, mavlink.MISSION_STATE_ACTIVE, 1)
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the new mission")
+    assert rig.reached() == [0, 1, 2] and rig.current() == (2, 3, mavlink.MISSION_STATE_COMPLETE, 1)
+    assert np.linalg.norm(rig.world.plant.pos - [2.0, 2.0, 3.0]) < 0.05

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection
-from flightstack.mission.protocol import MissionServer
+from flightstack.mission.protocol import ITEM_TIMEOUT_S, RETRIES, MissionServer
 
 GCS = (255, 190)
 OTHER = (250, 191)
@@ -119,36 +120,60 @@ def test_deprecated_mission_item_upload_is_converted(server):
 
 
 @pytest.mark.timeout(10)
-def test_duplicate_and_out_of_order_items_are_ignored_without_a_re_request(server):
+def test_an_out_of_sequence_item_is_re_requested_at_once_a_duplicate_of_the_last_is_dropped(server):
+    """devguide, upload: "If an item is received out-of-sequence the expected item should be re-requested by the
+    vehicle (the out-of-sequence item is dropped)"."""
     g = Gcs(server)
-    g.count(3, now_s=0.0)
-    assert g.item(ITEMS[0], 0.1)[0].seq == 1
-    assert g.item(ITEMS[0], 0.2) == []  # duplicate of a stored item
-    assert g.item(ITEMS[2], 0.3) == []  # out of order
-    assert server.poll(1.5) == []  # 1.4 s after the last request: not yet
-    out = server.poll(1.6)
-    assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1  # only the timeout re-requests
-    g.item(ITEMS[1], 1.7)
-    out = g.item(ITEMS[2], 1.8)
-    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED and server.mission == ITEMS[:3]
+    g.count(4, now_s=0.0)
+    out = g.item(ITEMS[0], 0.1)
+    assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1
+    assert g.item(ITEMS[0], 0.15) == []  # a duplicate of the item just stored: its request crossed it
+    for late in (ITEMS[2], ITEMS[3]):  # ahead of the expected one: dropped, the expected one asked for again
+        out = g.item(late, 0.2)
+        assert types(out) == ["MISSION_REQUEST_INT"]
+        assert (out[0].seq, out[0].target_system, out[0].target_component, out[0].mission_type) == (1, 255, 190,
+                                                                                                   MISSION)
+    assert types(g.item(ITEMS[1], 0.3)) == ["MISSION_REQUEST_INT"]
+    out = g.item(ITEMS[0], 0.35)  # older than the last stored one: out of sequence as well
+    assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 2
+    g.item(ITEMS[2], 0.4)
+    out = g.item(ITEMS[3], 0.5)
+    assert ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED and server.mission == ITEMS
 
 
 @pytest.mark.timeout(10)
-def test_upload_timeout_retries_five_times_then_gives_up_keeping_the_old_mission(server):
+def test_item_re_requests_count_against_the_retries(server):
+    g = Gcs(server)
+    g.count(3, now_s=0.0)
+    g.item(ITEMS[0], 0.0)
+    t = 0.0
+    for k in range(RETRIES):  # out-of-sequence items and timeouts share the five retries of the request
+        t += ITEM_TIMEOUT_S
+        out = g.item(ITEMS[2], t) if k % 2 else server.poll(t)
+        assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1, k
+    out = g.item(ITEMS[2], t + 0.01)
+    assert ack_of(out).type == mavlink.MAV_MISSION_OPERATION_CANCELLED and not server.busy
+    assert text_of(out) == "Mission upload gave up: item 1 of 3 not received after 6 requests; old mission kept."
+
+
+@pytest.mark.timeout(10)
+def test_upload_item_timeout_is_250_ms_five_retries_then_gives_up_keeping_the_old_mission(server):
+    """devguide, Timeouts and Retries: "Timeout (mission items): 250 ms", "Retries (max): 5"."""
+    assert (server.timeout_s, server.item_timeout_s, server.retries) == (1.5, 0.25, 5)
     accepted(server)
     g = Gcs(server)
     g.count(2, now_s=10.0)
     g.item(wp(0), now_s=10.5)  # restarts the timer for the request of item 1
-    times = [12.0 + 1.5 * k for k in range(5)]
+    times = [10.75 + 0.25 * k for k in range(5)]
     for t in times:
         assert server.poll(t - 0.01) == []
         out = server.poll(t)
         assert types(out) == ["MISSION_REQUEST_INT"] and (out[0].seq, out[0].target_system) == (1, 255)
-    assert server.poll(times[-1] + 1.49) == []
-    out = server.poll(times[-1] + 1.5)
+    assert server.poll(times[-1] + 0.24) == []
+    out = server.poll(times[-1] + 0.25)
     assert types(out)[-1] == "MISSION_ACK" and set(types(out)[:-1]) == {"STATUSTEXT"}
     assert ack_of(out).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
-    assert text_of(out) == "Mission upload timed out at item 1 of 2; old mission kept."
+    assert text_of(out) == "Mission upload gave up: item 1 of 2 not received after 6 requests; old mission kept."
     assert all(m.severity == mavlink.MAV_SEVERITY_ERROR for m in out if m.get_type() == "STATUSTEXT")
     assert server.mission == ITEMS and server.version == 1 and not server.busy
     assert server.poll(100.0) == []
@@ -158,13 +183,13 @@ def test_upload_timeout_retries_five_times_then_gives_up_keeping_the_old_mission
 def test_each_stored_item_resets_the_retries(server):
     g = Gcs(server)
     g.count(3, now_s=0.0)
-    for t in (1.5, 3.0, 4.5, 6.0):
+    for t in (0.25, 0.5, 0.75, 1.0):
         assert types(server.poll(t)) == ["MISSION_REQUEST_INT"]
-    g.item(ITEMS[0], 6.5)
-    for t in (8.0, 9.5, 11.0, 12.5, 14.0):  # five more re-sends of the request for item 1
+    g.item(ITEMS[0], 1.1)
+    for t in (1.35, 1.6, 1.85, 2.1, 2.35):  # five more re-sends of the request for item 1
         out = server.poll(t)
         assert types(out) == ["MISSION_REQUEST_INT"] and out[0].seq == 1
-    assert ack_of(server.poll(15.5)).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert ack_of(server.poll(2.6)).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
 
 
 @pytest.mark.timeout(10)
@@ -302,8 +327,22 @@ def test_download_gives_every_item_and_ends_on_ack(server):
         (msg,) = g.request(seq)
         assert msg.get_type() == "MISSION_ITEM_INT" and (msg.target_system, msg.target_component) == GCS
         got.append(MissionItem.from_message(msg))
-    assert [got[0], got[1], got[3], got[4]] == list(ITEMS) and got[2] == ITEMS[1]
+    # "current: When downloading, whether the item is the current mission item": item 0 after the upload
+    assert [got[0], got[1], got[3], got[4]] == [replace(ITEMS[0], current=1), *ITEMS[1:]] and got[2] == ITEMS[1]
     assert g.ack() == [] and not server.busy
+
+
+@pytest.mark.timeout(10)
+def test_downloaded_items_mark_the_vehicles_current_item_not_the_uploaded_flag(server):
+    uploaded = (replace(ITEMS[0], current=1), *ITEMS[1:])  # the ground station marked item 0
+    accepted(server, uploaded)
+    assert server.mission == uploaded  # stored as sent
+    server.reached(0)
+    server.reached(1)  # the vehicle flies on to item 2
+    g = Gcs(server)
+    g.request_list()
+    flags = [g.request(seq)[0].current for seq in range(4)]
+    assert flags == [0, 0, 1, 0] and server.current_seq == 2
 
 
 @pytest.mark.timeout(10)
@@ -384,6 +423,82 @@ def test_set_current_from_the_ground_station(server):
 
 
 @pytest.mark.timeout(10)
+def test_set_current_the_vehicle_refuses_keeps_the_current_item_and_says_why():
+    asked = []
+
+    def check_current(seq):
+        asked.append(seq)
+        return "Cannot continue from item 3: NAV_LAND needs a waypoint before it" if seq == 3 else None
+
+    server = MissionServer(1, 1, check_current=check_current)
+    accepted(server)
+    done, out = server.request_current(3)
+    assert not done and types(out) == ["STATUSTEXT", "STATUSTEXT", "MISSION_CURRENT"] and out[-1].seq == 0
+    assert text_of(out) == "Cannot continue from item 3: NAV_LAND needs a waypoint before it"
+    assert {m.severity for m in out[:2]} == {mavlink.MAV_SEVERITY_WARNING}
+    assert server.current_seq == 0 and server.last_rejection.seq == 3
+    done, out = server.request_current(2)
+    assert done and types(out) == ["MISSION_CURRENT"] and out[0].seq == 2 and server.current_seq == 2
+    assert server.request_current(4)[0] is False and asked == [3, 2]  # out of range: the vehicle is not asked
+
+
+@pytest.mark.timeout(10)
+@pytest.mark.parametrize("target", [(2, 1), (1, 2)])
+def test_mission_messages_to_another_system_or_component_are_ignored_entirely(target):
+    asked = []
+    server = MissionServer(1, 1, check_current=lambda seq: asked.append(seq))
+    accepted(server)
+    g = Gcs(server)
+    assert g.send(mavlink.MAVLink_mission_set_current_message(*target, 2)) == []
+    assert g.send(mavlink.MAVLink_mission_clear_all_message(*target, MISSION)) == []
+    assert g.send(mavlink.MAVLink_mission_request_list_message(*target, MISSION)) == []
+    assert asked == [] and server.current_seq == 0 and server.mission == ITEMS and server.version == 1
+    assert not server.busy
+    assert types(g.send(mavlink.MAVLink_mission_set_current_message(0, 0, 2))) == ["MISSION_CURRENT"]  # broadcast
+    assert asked == [2] and server.current_seq == 2
+
+
+@pytest.mark.timeout(10)
+def test_reaching_an_item_ahead_passes_the_items_between():
+    server = accepted(MissionServer(1, 1))
+    out = server.reached(2)  # items 0 and 1 had nothing to fly to (a takeoff, a speed change)
+    assert types(out) == ["MISSION_ITEM_REACHED"] * 3 + ["MISSION_CURRENT"]
+    assert [m.seq for m in out[:3]] == [0, 1, 2] and (out[3].seq, out[3].total) == (3, 4)
+    out = server.reached(3)
+    assert [m.seq for m in out[:-1]] == [3] and out[-1].mission_state == mavlink.MISSION_STATE_COMPLETE
+
+
+@pytest.mark.timeout(10)
+def test_mission_current_total_mode_and_state():
+    """common.xml MISSION_CURRENT: total "0: Not supported, UINT16_MAX if no mission is present on the vehicle";
+    mission_mode "0: Unknown, 1: In mission mode, 2: Suspended (not in mission mode)"."""
+    (bare,) = MissionServer(1, 1).mission_current(0.0)
+    assert (bare.seq, bare.total, bare.mission_state, bare.mission_mode) == (0, 0xFFFF,
+                                                                            mavlink.MISSION_STATE_NO_MISSION, 0)
+    flying = [False]
+    server = MissionServer(1, 1, executing=lambda: flying[0])
+    clock = iter(range(100))
+
+    def current():  # the 1 Hz stream
+        (msg,) = server.mission_current(float(next(clock)))
+        return msg.seq, msg.total, msg.mission_state, msg.mission_mode
+
+    assert current() == (0, 0xFFFF, mavlink.MISSION_STATE_NO_MISSION, 2)
+    accepted(server)
+    assert current() == (0, 4, mavlink.MISSION_STATE_NOT_STARTED, 2)
+    flying[0] = True  # the vehicle starts the mission (its takeoff: nothing reached yet)
+    assert current() == (0, 4, mavlink.MISSION_STATE_ACTIVE, 1)
+    assert server.reached(0)[-1].mission_state == mavlink.MISSION_STATE_ACTIVE
+    flying[0] = False  # a hold mid-mission (PX4: PAUSED in AUTO_LOITER)
+    assert current() == (1, 4, mavlink.MISSION_STATE_PAUSED, 2)
+    flying[0] = True
+    server.reached(3)
+    assert current() == (3, 4, mavlink.MISSION_STATE_COMPLETE, 1)
+    Gcs(server).count(0)  # cleared
+    assert current() == (0, 0xFFFF, mavlink.MISSION_STATE_NO_MISSION, 1)
+
+
+@pytest.mark.timeout(10)
 def test_reached_and_set_current_for_the_vehicle(server):
     with pytest.raises(ValueError):
         server.reached(0)
@@ -419,8 +534,10 @@ def test_messages_build_for_the_wire(server):
     """Every message the server answers packs as MAVLink 2 (catches a field of the wrong type)."""
     accepted(server)
     g = Gcs(server)
-    out = [*g.request_list(), *g.request(0), *g.count(600), *server.reached(0), *server.mission_current(0.0)]
+    out = [*g.request_list(), *g.request(0), *g.count(600), *server.reached(0), *server.mission_current(0.0),
+           *MissionServer(1, 1, executing=lambda: False).mission_current(0.0)]
     enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     parsed = [mavlink.MAVLink(None).parse_buffer(m.pack(enc))[0] for m in out]
     assert [p.get_type() for p in parsed] == types(out)
-    assert MissionItem.from_message(parsed[1]) == ITEMS[0]
+    assert MissionItem.from_message(parsed[1]) == replace(ITEMS[0], current=1)
+    assert (parsed[-1].total, parsed[-1].mission_mode) == (0xFFFF, 2)
