@@ -22,7 +22,15 @@ import math
 import sys
 
 from flightstack import __version__
-from flightstack.config import CONTROLLER_NAMES, PLANNER_NAMES, Config, config_toml, load_config, vehicle_params
+from flightstack.config import (
+    CONTROLLER_NAMES,
+    PLANNER_NAMES,
+    WAYPOINT_PLANNER,
+    Config,
+    config_toml,
+    load_config,
+    vehicle_params,
+)
 from flightstack.params import ParamError, VehicleParams, field_info
 
 EXIT_INFEASIBLE = 1
@@ -178,7 +186,7 @@ def _run(args: argparse.Namespace) -> int:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive, got {value:g}")
         flight = config.flight if args.settle is None else dataclasses.replace(config.flight, settle_s=args.settle)
-        planner_name = args.planner or settings.planner or "spline"
+        planner_name = args.planner or settings.planner or WAYPOINT_PLANNER
         host, port = args.sitl.rsplit(":", 1)
         rates = settings.rates(rate_hz)
         controller = make_controller(controller_name, params, rate_hz)
@@ -223,7 +231,7 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         loop.close()
         if ground is not None:
-            ground.endpoint.close()
+            ground.close()
     out = {"status": summary.status, "reason": summary.reason, "controller": controller_name, "rate_hz": rate_hz,
            "planner": planner_name, "delay_compensation": delay_comp, "ticks": summary.ticks,
            "flown_s": summary.flown_s, "rmse_m": summary.rmse_m, "compute_us_median": summary.compute_us_median,

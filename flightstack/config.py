@@ -33,6 +33,10 @@ CONTROLLER_NAMES = ("successive", "lqg", "feedback_lin", "geometric")
 GCS_ACTIONS = ("continue", "hold", "land")
 PLANNER_NAMES = ("", "spline", "linear", "minsnap", "legs")
 """the planners by name (``trajectory/planning.PLANNERS``), "" for the mission's own"""
+WAYPOINT_PLANNER = "legs"
+"""the planner of a waypoint mission or file that names none: straight legs at the mission speed, corners within
+the acceptance radii, as an autopilot flies them (the thesis's scenarios keep their own, the spline for the
+spiral)"""
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,7 @@ class LoopSettings:
     controller: str = "successive"
     """successive, lqg, feedback_lin or geometric"""
     planner: str = ""
-    """spline, linear, minsnap or legs; "" for the mission's own (a scenario's, else spline)"""
+    """spline, linear, minsnap or legs; "" for the mission's own (a scenario's, else WAYPOINT_PLANNER)"""
     rate_hz: float = 250.0
     """control tick and sensor rate"""
     delay_compensation: bool = True

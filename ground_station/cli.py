@@ -121,6 +121,28 @@ def default_tlog() -> Path:
     return Path(f"flight-{datetime.now().strftime('%Y%m%d-%H%M%S')}.tlog")
 
 
+def _start_mission(s, timeout_s: float) -> None:
+    """MISSION_START, asked again while the vehicle answers TEMPORARILY_REJECTED (it is still planning the
+    mission: common.xml's "try again later"), up to ``timeout_s``."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from ground_station.client import CommandError
+
+    deadline, said = time.monotonic() + timeout_s, False
+    while True:
+        try:
+            s.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+            return
+        except CommandError as exc:
+            if exc.result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or time.monotonic() > deadline:
+                raise
+            if not said:
+                print("\ngcs: the vehicle is still planning the mission; waiting to start it", file=sys.stderr,
+                      flush=True)
+                said = True
+            s.pump(0.5)
+
+
 def _fly(args) -> int:
     from pymavlink.dialects.v20 import common as mavlink
 
@@ -140,7 +162,7 @@ def _fly(args) -> int:
         print("gcs: armed; taking off", file=sys.stderr, flush=True)
         s.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, math.nan)
         _wait_for(s, lambda: s.mode == "hold", "the takeoff", args.timeout, len(items))
-        s.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
+        _start_mission(s, args.timeout)
         print("gcs: mission started", file=sys.stderr, flush=True)
         last = positions[-1].seq if positions else len(items) - 1
 

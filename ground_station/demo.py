@@ -125,7 +125,8 @@ def run_demo(out: Path | None = None) -> int:
                              echo=lambda line: print(f"gcs demo: {line}", file=sys.stderr, flush=True))
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}",
-                 "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv")],
+                 "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv"),
+                 "--planner", "spline"],  # the spiral is a smooth path: the thesis's spline, not legs
                 stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True))
             from ground_station.cli import EXIT_INTERRUPTED
             from ground_station.cli import main as gcs

@@ -29,9 +29,18 @@ hands each message to its service, and sends what they answer:
 * GCS loss: with a ground station heard before and silent on every link for
   ``gcs_timeout_s``, a flying vehicle does ``gcs_action`` (continue, hold or land), once per loss.
 
-Planning a mission runs in the tick that receives its last item (the planner is pure
-computation; in lockstep the simulation waits, in real time the tick overruns by the
-planning time).
+**Planning never runs in a tick** (``link/background.py``). An upload whose items are all in
+and valid is planned, with its references, on a worker thread; its MISSION_ACK waits for the
+verdict up to ``VERDICT_WAIT_S``: a plan ready by then is answered as before (ACCEPTED, or
+MAV_MISSION_INVALID with the planner's reason, the previous mission kept). A plan that takes
+longer (a long spline) is ACCEPTED at ``VERDICT_WAIT_S``, so that no client times out waiting,
+and its verdict follows as a STATUSTEXT; until then START is TEMPORARILY_REJECTED ("still
+planning"), and a mission refused that late cannot be started (DENIED with the planner's
+reason). Meanwhile the vehicle flies on what it was flying. This is PX4's order (its ACK says
+the items are valid, its feasibility check runs after, and a mission that fails it cannot be
+started) for the slow plans only; for the others the ACK still carries the verdict, as a
+client that reads the ACK alone expects. A set-current still plans the mission from its item
+in the tick (a shorter plan of a mission planned once already).
 """
 
 from __future__ import annotations
@@ -40,8 +49,11 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack import __version__
+from flightstack.config import WAYPOINT_PLANNER
+from flightstack.control.pipeline import ReferenceTable
 from flightstack.control.registry import make_controller
 from flightstack.link import telemetry as tm
+from flightstack.link.background import BackgroundWork, Done
 from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
 from flightstack.link.parameters import Parameter, ParameterServer, ParameterStore, disarmed_only
 from flightstack.messages import SensorData, State
@@ -49,7 +61,7 @@ from flightstack.mission.commander import Event, Mode, Transition
 from flightstack.mission.flight import Reached
 from flightstack.mission.geodesy import enu_to_geodetic
 from flightstack.mission.items import MissionItem, MissionRejection
-from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer
+from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer, Verdict
 from flightstack.mission.semantics import MissionRefused, PlannedMission, items_from, plan_mission
 from flightstack.vehicle import TickOutput, Vehicle
 
@@ -63,6 +75,11 @@ DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_C
 """items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
 legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb); PX4's
 MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp) returns true for DO_CHANGE_SPEED"""
+VERDICT_WAIT_S = 0.5
+"""how long an upload's MISSION_ACK waits for the planner [s]: well inside the clients' wait for it after the
+last item (MAVSDK: 0.5 s a retry, 5 retries, mavlink_mission_transfer_client.cpp; QGC: 1.5 s,
+PlanManager::_ackTimeoutMilliseconds; gcs: 0.25 s, 5 retries); the planner takes about 0.03 s for a
+100-item survey with legs and 0.4 s for the demo's spiral with the spline"""
 LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
                  Mode.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF, Mode.HOLD: mavlink.MAV_LANDED_STATE_IN_AIR,
                  Mode.MISSION: mavlink.MAV_LANDED_STATE_IN_AIR, Mode.LAND: mavlink.MAV_LANDED_STATE_LANDING,
@@ -75,14 +92,25 @@ def _version_tuple() -> tuple[int, int, int]:
 
 
 class GroundLink:
-    def __init__(self, endpoint, vehicle: Vehicle, store: ParameterStore):
+    def __init__(self, endpoint, vehicle: Vehicle, store: ParameterStore, background: BackgroundWork | None = None):
         """``store`` holds the tunables (``link/parameters.py``), starting from the configuration;
-        the vehicle's loop rate is the rates table's base."""
+        the vehicle's loop rate is the rates table's base; ``background`` plans uploads (default: a worker
+        process of its own)."""
         self.endpoint = endpoint
         self.vehicle = vehicle
         self.executive = vehicle.executive
         self.store = store
-        self._planned: dict[tuple[MissionItem, ...], PlannedMission] = {}
+        self._planned: dict[tuple[MissionItem, ...], tuple[PlannedMission, list]] = {}
+        """the plan (and references) of the mission just accepted, or being accepted"""
+        self.background = background if background is not None else BackgroundWork(warm_up=_warm_up)
+        self._planning: dict[tuple[MissionItem, ...], float] = {}
+        """missions on the worker: when each was submitted [s, monotonic]"""
+        self._refused: dict[tuple[MissionItem, ...], str] = {}
+        """missions accepted before their plan was done, and then refused by the planner: why"""
+        self._link: int | None = None
+        """the link of the message being handled (an upload's ACK goes back on it)"""
+        self._upload_link: int | None = None
+        self._now_s = 0.0
         loop = store.loop_settings()
         self.origin_lla = loop.origin_lla
         self.base_rate_hz = vehicle.pipeline.controller.rate_hz
@@ -128,14 +156,60 @@ class GroundLink:
     # --- missions ---------------------------------------------------------------------
     def _plan(self, items: tuple[MissionItem, ...]) -> PlannedMission:
         loop = self.store.loop_settings()
-        return plan_mission(items, self.store.vehicle, loop.planner or "spline",
+        return plan_mission(items, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
                             self.executive.settings.mission_speed_m_s, home=self.origin_lla)
 
-    def _check(self, items: tuple[MissionItem, ...]) -> MissionRejection | None:
-        try:
-            self._planned = {items: self._plan(items)}
-        except MissionRefused as exc:
-            return MissionRejection(mavlink.MAV_MISSION_INVALID, exc.seq, f"mission refused: {exc}")
+    def _check(self, items: tuple[MissionItem, ...]) -> Verdict:
+        """A valid upload: planned, with its references, on the worker; the ACK waits (``conclude``)."""
+        loop = self.store.loop_settings()
+        pipeline = self.vehicle.pipeline
+        self.background.submit(items, _prepare, items, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
+                               self.executive.settings.mission_speed_m_s, self.origin_lla, pipeline.flatness,
+                               pipeline.controller.rate_hz)
+        self._planning[items] = self._now_s
+        self._upload_link = self._link
+        return Verdict.PENDING
+
+    def _prepared(self, done: Done, now_s: float) -> None:
+        """A plan from the worker: the verdict on an upload waiting for it, or the late one on a mission accepted
+        before its plan was done."""
+        items = done.key
+        self._planning.pop(items, None)
+        if done.error is None:
+            rejection = None
+            self._planned = {items: done.result}
+        elif isinstance(done.error, MissionRefused):
+            rejection = MissionRejection(mavlink.MAV_MISSION_INVALID, done.error.seq, f"mission refused: {done.error}")
+        else:  # a fault of the planner's: refused all the same, with what it raised
+            rejection = MissionRejection(mavlink.MAV_MISSION_ERROR, None,
+                                         f"mission refused: the planner failed: {done.error!r}")
+        if self.missions.checking == items:
+            self._send_mission(self.missions.conclude(items, rejection, now_s), self._upload_link)
+        elif self.missions.mission == items and self._loaded is None:  # accepted at VERDICT_WAIT_S
+            if rejection is None:
+                self._load(*done.result, from_seq=0)
+                self._announce(items, done.result[0])
+            else:
+                self._refused[items] = rejection.message
+                self.say(mavlink.MAV_SEVERITY_ERROR, f"{rejection.message}; START is refused")
+
+    def _verdicts(self, now_s: float) -> None:
+        """Plans that have finished; and an upload whose plan takes longer than VERDICT_WAIT_S is accepted now."""
+        for done in self.background.finished():
+            self._prepared(done, now_s)
+        waiting = self.missions.checking
+        if waiting is not None and now_s - self._planning.get(waiting, now_s) > VERDICT_WAIT_S:
+            self._send_mission(self.missions.conclude(waiting, None, now_s), self._upload_link)
+            self.say(mavlink.MAV_SEVERITY_NOTICE, f"mission of {len(waiting)} items accepted; still planning it: "
+                                                  "START waits for the plan")
+
+    def _not_startable(self) -> tuple[int, str] | None:
+        """(MAV_RESULT, why) when the server's mission cannot be started now: still planning, or refused late."""
+        items = self.missions.mission
+        if items in self._refused:
+            return mavlink.MAV_RESULT_DENIED, self._refused[items]
+        if items and items in self._planning:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "the mission is still being planned; try again"
         return None
 
     def _check_current(self, seq: int) -> str | None:
@@ -152,14 +226,14 @@ class GroundLink:
         on the shortest path, skipping the items between (the spec's wording)."""
         seq, planned = self._continuation
         self._continuation = None
-        self._load(planned, seq)
+        self._load(planned, from_seq=seq)
         if self.executive.mode is Mode.MISSION:
             t = self.executive.command(Event.START, state, time_usec)
             self._report(t)
             self._made.append(t)
 
-    def _load(self, planned: PlannedMission | None, from_seq: int) -> None:
-        self.executive.set_mission(planned)
+    def _load(self, planned: PlannedMission | None, tables: list | None = None, *, from_seq: int) -> None:
+        self.executive.set_mission(planned, tables)
         self._loaded, self._loaded_version, self._from_seq = planned, self.missions.version, from_seq
 
     def _is_loaded(self, planned: PlannedMission | None) -> bool:
@@ -173,17 +247,25 @@ class GroundLink:
 
     def _mission_changed(self) -> None:
         items = self.missions.mission
-        planned = self._planned.get(items) if items else None
-        flying_another = planned is not None and self.executive.mode is Mode.MISSION
-        self._load(planned, 0)
+        planned, tables = self._planned.get(items, (None, None)) if items else (None, None)
+        flying_another = items and self.executive.mode is Mode.MISSION
+        self._load(planned, tables, from_seq=0)
         self._mission_version = self.missions.version
+        self._refused = {k: why for k, why in self._refused.items() if k == items}
         if planned is not None:
-            self.say(mavlink.MAV_SEVERITY_INFO, f"mission of {len(items)} items planned: {planned.length_m:.1f} m in "
-                                                f"{planned.duration_s:.1f} s")
-            for note in planned.notes:
-                self.say(mavlink.MAV_SEVERITY_NOTICE, note)
+            self._announce(items, planned)
         if flying_another:
             self.say(mavlink.MAV_SEVERITY_NOTICE, "the mission being flown goes on; START flies the new one")
+
+    def _announce(self, items: tuple[MissionItem, ...], planned: PlannedMission) -> None:
+        self.say(mavlink.MAV_SEVERITY_INFO, f"mission of {len(items)} items planned: {planned.length_m:.1f} m in "
+                                            f"{planned.duration_s:.1f} s")
+        for note in planned.notes:
+            self.say(mavlink.MAV_SEVERITY_NOTICE, note)
+
+    def close(self) -> None:
+        self.background.close()
+        self.endpoint.close()
 
     def _mission_started(self) -> None:
         """An accepted START flies the loaded plan from its first item: progress restarts there."""
@@ -218,8 +300,11 @@ class GroundLink:
 
         Returns the transitions the commands (and the GCS-loss failsafe) made, accepted or refused."""
         self._made: list[Transition] = []
+        self._now_s = now_s
+        self._verdicts(now_s)
         for link, msg in self.endpoint.poll():
             kind = msg.get_type()
+            self._link = link
             if kind in MISSION_MESSAGES:
                 self._send_mission(self.missions.handle(msg, now_s), link)
                 if self._continuation is not None:  # a set-current addressed to us and accepted
@@ -251,6 +336,11 @@ class GroundLink:
             # a repeated START (its ACK was lost): PX4's Commander accepts a switch to the mode it is in, no change
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
             self.say(mavlink.MAV_SEVERITY_INFO, "start mission: the mission is being flown already")
+            return
+        if req.event is Event.START and (refusal := self._not_startable()) is not None:
+            result, why = refusal
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {why}")
+            self._send([command_ack(msg, result)], link)
             return
         if req.message_id is not None:
             reply = self._requested(req.message_id)
@@ -360,3 +450,14 @@ class GroundLink:
         if stream == "ACTUATOR_OUTPUT_STATUS":
             return [tm.actuator_output_status(m.time_usec, np.asarray(out.rotor_speed))]
         raise ValueError(f"no encoder for the telemetry stream {stream}")
+
+
+def _prepare(items: tuple[MissionItem, ...], params, planner: str, speed_m_s: float, home, flatness, rate_hz: float):
+    """On the worker: the plan of ``items`` and its references, as the executive's ``mission_tables`` makes them
+    with the vehicle's pipeline (raises MissionRefused)."""
+    planned = plan_mission(items, params, planner, speed_m_s, home=home)
+    return planned, [ReferenceTable(s.trajectory, flatness, rate_hz) for s in planned.segments]
+
+
+def _warm_up() -> None:
+    """On a new worker: nothing to do; unpickling this function has imported this module and the planners."""

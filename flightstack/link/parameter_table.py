@@ -388,7 +388,8 @@ _HZ_MAX = 1000.0
 _LOOP = (
     _Spec("LOOP_CONTROLLER", "controller", "", 0, len(CONTROLLERS) - 1, "the controller flying the vehicle",
           choices=tuple(CONTROLLERS), in_flight=False),
-    _Spec("LOOP_PLANNER", "planner", "", 0, len(PLANNER_CHOICES) - 1, "the mission's planner (auto: the mission's own, else spline)",
+    _Spec("LOOP_PLANNER", "planner", "", 0, len(PLANNER_CHOICES) - 1,
+          "the mission's planner (auto: the mission's own, else legs)",
           choices=PLANNER_CHOICES, field_values=PLANNER_NAMES, in_flight=False),
     _Spec("LOOP_RATE_HZ", "rate_hz", "Hz", 1.0, _HZ_MAX, "control tick and sensor rate", lo_open=False,
           in_flight=False),

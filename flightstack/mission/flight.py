@@ -215,10 +215,19 @@ class FlightExecutive:
             return self.mission
         return None
 
-    def set_mission(self, mission: PlannedMission | None) -> None:
-        """The mission START flies (its references are computed now: the expensive part)."""
+    def mission_tables(self, mission: PlannedMission) -> list[ReferenceTable]:
+        """The references of ``mission``'s segments: the expensive part of loading it, pure computation (the
+        vehicle computes them off its tick, with the plan)."""
+        return [self._tables(s.trajectory) for s in mission.segments]
+
+    def set_mission(self, mission: PlannedMission | None, tables: list[ReferenceTable] | None = None) -> None:
+        """The mission START flies, with its references (``mission_tables``; computed now when not given)."""
         self.mission = mission
-        self._mission_tables = [] if mission is None else [self._tables(s.trajectory) for s in mission.segments]
+        if mission is None:
+            tables = []
+        elif tables is None:
+            tables = self.mission_tables(mission)
+        self._mission_tables = tables
 
     # --- pieces and phases ----------------------------------------------------------
     def _whole_periods(self, seconds: float) -> int:

@@ -224,8 +224,8 @@ class MissionItem:
 class MissionLimits:
     """What the vehicle accepts in a mission."""
 
-    max_items: int = 500
-    """most items a mission may have (more: MAV_MISSION_NO_SPACE)"""
+    max_items: int = 1000
+    """most items a mission may have (more: MAV_MISSION_NO_SPACE); a survey of a field runs to hundreds"""
     altitude_min_m: float = 0.0
     """lowest altitude above home [m] of a positional item"""
     altitude_max_m: float = 120.0

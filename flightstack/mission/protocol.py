@@ -19,7 +19,10 @@ Transactions (https://mavlink.io/en/services/mission.html), one at a time, each 
   MISSION_ACK MAV_MISSION_OPERATION_CANCELLED and a STATUSTEXT.
   Each item is checked on arrival (:func:`~flightstack.mission.items.validate_item`), the whole
   mission when the last one is in (:func:`~flightstack.mission.items.validate_mission`), then the
-  injected ``check`` (the planner's feasibility verdict). MISSION_COUNT with count 0 clears.
+  injected ``check`` (the planner's feasibility verdict). A check may answer ``Verdict.PENDING``:
+  the ACK then waits for :meth:`MissionServer.conclude` (the vehicle plans off its control
+  tick), re-sent items of that upload are dropped meanwhile, and another partner is told the
+  upload is busy. MISSION_COUNT with count 0 clears.
 * **download**: MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST_INT(i) -> MISSION_ITEM_INT(i)
   (the deprecated MISSION_REQUEST is answered with MISSION_ITEM_INT too), ended by the partner's
   MISSION_ACK. The partner is the side waiting, so the server re-sends nothing here; it forgets the
@@ -79,14 +82,21 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from enum import Enum
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.telemetry import STATUSTEXT_CHUNK_CHARS, statustext
 from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection, validate_item, validate_mission
 
-MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | None]
-"""the vehicle's own verdict on a structurally valid mission: None to accept, a rejection to refuse"""
+class Verdict(Enum):
+    PENDING = "pending"
+    """the vehicle's verdict on a mission comes later (:meth:`MissionServer.conclude`)"""
+
+
+MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | Verdict | None]
+"""the vehicle's own verdict on a structurally valid mission: None to accept, a rejection to refuse,
+``Verdict.PENDING`` to give it later"""
 CurrentCheck = Callable[[int], str | None]
 """the vehicle's own verdict on making an item of the mission current: None to accept, else why not"""
 
@@ -133,6 +143,16 @@ class _Download:
     partner: Partner
     mission: tuple[MissionItem, ...]
     last_request_s: float
+
+
+@dataclass
+class _Checking:
+    """An upload whose items are all in, awaiting the vehicle's verdict before its MISSION_ACK."""
+
+    partner: Partner
+    mission: tuple[MissionItem, ...]
+    seq: int
+    """the last item's seq"""
 
 
 @dataclass
@@ -353,7 +373,7 @@ class MissionServer:
         t = self._transfer
         if t is None or t.partner == src or kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             return None
-        what = "upload" if isinstance(t, _Upload) else "download"
+        what = "download" if isinstance(t, _Download) else "upload"
         return self._refuse(src, MissionRejection(
             mavlink.MAV_MISSION_DENIED, None,
             f"Mission {what} busy with {t.partner[0]}/{t.partner[1]}; try later."),
@@ -373,6 +393,8 @@ class MissionServer:
 
     def _on_item(self, src: Partner, msg, now_s: float) -> list:
         up = self._transfer
+        if isinstance(up, _Checking) and up.partner == src:
+            return []  # a re-sent item while the verdict is pending: the ACK is coming
         if not (isinstance(up, _Upload) and up.partner == src):
             lg = self._linger
             if lg is not None and lg.partner == src and msg.seq == lg.seq:
@@ -396,8 +418,31 @@ class MissionServer:
             bad = validate_mission(mission, self.limits, self.home)
             if bad is None and self.check is not None:
                 bad = self.check(mission)
-                if bad is not None and bad.result == mavlink.MAV_MISSION_ACCEPTED:
-                    bad = MissionRejection(mavlink.MAV_MISSION_ERROR, bad.seq, bad.message)
+                if bad is Verdict.PENDING:
+                    self._transfer = _Checking(src, mission, msg.seq)
+                    return []
+        return self._finish_upload(src, msg.seq, mission if bad is None else None, bad, now_s)
+
+    def conclude(self, mission: tuple[MissionItem, ...], rejection: MissionRejection | None, now_s: float) -> list:
+        """The vehicle's verdict on ``mission``, whose check was ``Verdict.PENDING``: accept it (None) or refuse it,
+        with the MISSION_ACK the partner waits for. Nothing when that upload is no longer awaiting it (its
+        partner started another transaction)."""
+        up = self._transfer
+        if not (isinstance(up, _Checking) and up.mission == mission):
+            return []
+        self._transfer = None
+        return self._finish_upload(up.partner, up.seq, mission if rejection is None else None, rejection, now_s)
+
+    @property
+    def checking(self) -> tuple[MissionItem, ...] | None:
+        """the uploaded mission awaiting the vehicle's verdict, or None"""
+        return self._transfer.mission if isinstance(self._transfer, _Checking) else None
+
+    def _finish_upload(self, src: Partner, seq: int, mission: tuple[MissionItem, ...] | None,
+                       bad: MissionRejection | None, now_s: float) -> list:
+        """Store ``mission`` and ACK it, or refuse with ``bad``; keep the answer for a re-sent last item."""
+        if bad is not None and bad.result == mavlink.MAV_MISSION_ACCEPTED:
+            bad = MissionRejection(mavlink.MAV_MISSION_ERROR, bad.seq, bad.message)
         if bad is not None:
             reply = self._refuse(src, bad)
             out = reply
@@ -405,7 +450,7 @@ class MissionServer:
             reply = [self._ack(src, mavlink.MAV_MISSION_ACCEPTED, _MISSION)]
             self._set_mission(mission)
             out = [*reply, self._current_message()]
-        self._linger = _Linger(src, msg.seq, reply, now_s + self._window_s)
+        self._linger = _Linger(src, seq, reply, now_s + self._window_s)
         return out
 
     def _on_request_list(self, src: Partner, now_s: float) -> list:

@@ -187,7 +187,7 @@ def flight_request(source: str, planner: str | None = None, time_s: float | None
 
     A scenario flown with its own planner (or with none named) and no time or speed takes its
     default request (``spiral``: spline at 4 m/s, ``linear63``: linear in 25 s); a file is flown
-    with the spline unless told otherwise. ``home`` is for global-frame files (``load_waypoints``).
+    with ``config.WAYPOINT_PLANNER`` (legs) unless told otherwise. ``home`` is for global-frame files (``load_waypoints``).
     """
     if source in SCENARIOS:
         scenario, wps = load_scenario(source)
@@ -195,7 +195,9 @@ def flight_request(source: str, planner: str | None = None, time_s: float | None
         if time_s is None and speed_m_s is None and planner == scenario.planner:
             time_s, speed_m_s = scenario.time_s, scenario.speed_m_s
         return FlightRequest(wps, planner, time_s, speed_m_s)
-    return FlightRequest(load_waypoints(source, home=home), planner or "spline", time_s, speed_m_s)
+    from flightstack.config import WAYPOINT_PLANNER
+
+    return FlightRequest(load_waypoints(source, home=home), planner or WAYPOINT_PLANNER, time_s, speed_m_s)
 
 
 def thesis_flights(params) -> dict:

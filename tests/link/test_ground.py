@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.config import Config
+from flightstack.config import Config, LoopSettings
 from flightstack.control.pipeline import ControlPipeline
 from flightstack.control.registry import make_controller
 from flightstack.estimation.direct import state_from_measurement
 from flightstack.estimation.noise import SensorNoise
+from flightstack.link.background import BackgroundWork
 from flightstack.link.commands import MODE_NUMBERS
 from flightstack.link.ground import GroundLink
 from flightstack.link.hil import new_link
@@ -61,12 +62,14 @@ class FakeEndpoint:
 
 
 class Rig:
-    def __init__(self):
+    def __init__(self, config: Config | None = None):
         pipeline = ControlPipeline(make_controller("successive", P, 250.0))
         self.executive = FlightExecutive(pipeline.table, pipeline.period_usec)
         self.vehicle = Vehicle(pipeline, self.executive)
         self.endpoint = FakeEndpoint()
-        self.ground = GroundLink(self.endpoint, self.vehicle, ParameterStore(Config()))
+        # planning on a thread here: a test can stand in for the job (the vehicle plans in a process of its own)
+        self.ground = GroundLink(self.endpoint, self.vehicle, ParameterStore(config or Config()),
+                                 BackgroundWork(in_thread=True))
         self.world = World(P, (0.0, 0.0, 0.0), noise=SensorNoise(), seed=3, airborne=False)
         self.now = 0.0
         self.events = []
@@ -113,6 +116,9 @@ class Rig:
             acks = self.endpoint.of("MISSION_ACK")
             if acks:
                 return acks[-1].type
+            if not self.endpoint.of("MISSION_REQUEST_INT"):  # all items in: the vehicle plans, then answers
+                self.ground.background.wait_idle(60)
+                continue
             req = self.endpoint.of("MISSION_REQUEST_INT")[-1]
             self.endpoint.clear()
             self.endpoint.give(items[req.seq].to_message(1, 1))
@@ -130,7 +136,7 @@ def texts(endpoint):
 
 @pytest.mark.timeout(60)
 def test_a_feasible_mission_is_accepted_and_an_infeasible_one_refused_keeping_the_first():
-    rig = Rig()
+    rig = Rig(Config(loop=LoopSettings(planner="spline")))  # legs, the default, flies a cusp: it stops there
     good = [wp(0, 0, 0, 2), wp(1, 3, 0, 2), wp(2, 3, 3, 2)]
     assert rig.upload(good) == mavlink.MAV_MISSION_ACCEPTED
     first = rig.executive.mission
@@ -387,3 +393,108 @@ def test_progress_after_a_mission_uploaded_in_flight_is_the_new_missions():
     rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the new mission")
     assert rig.reached() == [0, 1, 2] and rig.current() == (2, 3, mavlink.MISSION_STATE_COMPLETE, 1)
     assert np.linalg.norm(rig.world.plant.pos - [2.0, 2.0, 3.0]) < 0.05
+
+
+class SlowPlanner:
+    """The vehicle's own planning job, held until the test lets it go: a plan that takes as long as the test says."""
+
+    def __init__(self, monkeypatch, fail=None):
+        import threading
+
+        import flightstack.link.ground as ground
+
+        self.release, self.fail, real = threading.Event(), fail, ground._prepare
+
+        def held(*args):
+            assert self.release.wait(30)
+            if self.fail is not None:
+                raise self.fail
+            return real(*args)
+
+        monkeypatch.setattr(ground, "_prepare", held)
+
+
+def send_all_items(rig, items):
+    """Upload every item as the vehicle requests it; return when it has the last one (no ACK awaited)."""
+    rig.endpoint.clear()
+    rig.endpoint.give(mavlink.MAVLink_mission_count_message(1, 1, len(items), 0))
+    for _ in items:
+        rig.tick()
+        req = rig.endpoint.of("MISSION_REQUEST_INT")[-1]
+        rig.endpoint.clear()
+        rig.endpoint.give(items[req.seq].to_message(1, 1))
+    rig.tick()
+
+
+@pytest.mark.timeout(60)
+def test_the_ack_waits_for_a_plan_ready_within_the_wait_and_carries_its_verdict(monkeypatch):
+    from flightstack.link.ground import VERDICT_WAIT_S
+
+    rig = Rig()
+    slow = SlowPlanner(monkeypatch)
+    send_all_items(rig, SQUARE)
+    rig.tick(round(VERDICT_WAIT_S / 0.004) - 10)  # ticks go on while it plans; no ACK yet
+    assert rig.endpoint.of("MISSION_ACK") == [] and rig.ground.missions.mission == ()
+    slow.release.set()
+    rig.ground.background.wait_idle(30)
+    rig.tick()
+    assert [a.type for a in rig.endpoint.of("MISSION_ACK")] == [mavlink.MAV_MISSION_ACCEPTED]
+    assert rig.ground.missions.mission == tuple(SQUARE) and rig.executive.mission is not None
+    assert "mission of 4 items planned" in texts(rig.endpoint)
+
+
+@pytest.mark.timeout(60)
+def test_a_plan_refused_within_the_wait_is_refused_in_the_ack_and_the_old_mission_stays(monkeypatch):
+    from flightstack.mission.semantics import MissionRefused
+
+    rig = Rig()
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    first = rig.executive.mission
+    slow = SlowPlanner(monkeypatch, fail=MissionRefused("leg from item 0 to 2: too sharp", 1))
+    send_all_items(rig, [wp(0, 0, 0, 2), wp(1, 5, 0, 2), wp(2, 5, 5, 2)])
+    slow.release.set()
+    rig.ground.background.wait_idle(30)
+    rig.tick()
+    (ack,) = rig.endpoint.of("MISSION_ACK")
+    assert ack.type == mavlink.MAV_MISSION_INVALID and "too sharp" in texts(rig.endpoint)
+    assert rig.ground.missions.mission == tuple(SQUARE) and rig.executive.mission is first
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("verdict", ["planned", "refused"])
+def test_a_slow_plan_is_accepted_at_the_wait_and_start_waits_for_its_verdict(monkeypatch, verdict):
+    """No client times out waiting for the ACK, whatever the planner takes; START is refused until the plan is there
+    (TEMPORARILY_REJECTED), or for good when the planner refuses it (DENIED, with its reason)."""
+    from flightstack.link.ground import VERDICT_WAIT_S
+    from flightstack.mission.semantics import MissionRefused
+
+    rig = Rig()
+    slow = SlowPlanner(monkeypatch, fail=MissionRefused("leg from item 0 to 3: no speed flies it", 2)
+                       if verdict == "refused" else None)
+    send_all_items(rig, SQUARE)
+    rig.until(lambda: rig.endpoint.of("MISSION_ACK"), VERDICT_WAIT_S + 0.1, "an ACK at the wait")
+    assert [a.type for a in rig.endpoint.of("MISSION_ACK")] == [mavlink.MAV_MISSION_ACCEPTED]
+    assert rig.ground.missions.mission == tuple(SQUARE) and "still planning it" in texts(rig.endpoint)
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "still being planned" in texts(rig.endpoint) and rig.executive.mode is Mode.ARMED
+    slow.release.set()
+    rig.ground.background.wait_idle(30)
+    rig.tick()
+    if verdict == "planned":
+        assert "mission of 4 items planned" in texts(rig.endpoint) and rig.executive.mission is not None
+        assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+        rig.until(lambda: 3 in rig.reached(), 60.0, "the end of the mission")
+    else:
+        assert "mission refused: leg from item 0 to 3: no speed flies it; START is refused" in texts(rig.endpoint)
+        assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
+        assert rig.executive.mode is Mode.ARMED
+
+
+@pytest.mark.timeout(60)
+def test_by_default_a_waypoint_mission_is_flown_in_legs_within_its_acceptance_radii():
+    rig = Rig()
+    corner = MissionItem(1, mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_CMD_NAV_WAYPOINT, param2=1.5, x=30000, y=0, z=2)
+    assert rig.upload([wp(0, 0, 0, 2), corner, wp(2, 3, 3, 2)]) == mavlink.MAV_MISSION_ACCEPTED
+    (segment,) = rig.executive.mission.segments
+    assert type(segment.trajectory).__name__ == "Legs" and list(segment.trajectory.radii_m) == [0.3, 1.5, 0.3]

@@ -246,9 +246,9 @@ def test_refusals_keep_the_previous_mission(server):
     assert "Item 1" in text_of(out) and "altitude 500 m" in text_of(out)
     out = g.upload([MissionItem(0, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_NAV_WAYPOINT, x=LAT_E7, y=LON_E7)])
     assert ack_of(out).type == mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-    out = g.count(501)
+    out = g.count(1001)
     assert ack_of(out).type == mavlink.MAV_MISSION_NO_SPACE
-    assert text_of(out) == "Mission too big: 501 items, at most 500."
+    assert text_of(out) == "Mission too big: 1001 items, at most 1000."
     assert server.mission == ITEMS and server.version == 1
     assert server.last_rejection.result == mavlink.MAV_MISSION_NO_SPACE
 
@@ -541,3 +541,46 @@ def test_messages_build_for_the_wire(server):
     assert [p.get_type() for p in parsed] == types(out)
     assert MissionItem.from_message(parsed[1]) == replace(ITEMS[0], current=1)
     assert (parsed[-1].total, parsed[-1].mission_mode) == (0xFFFF, 2)
+
+
+def test_a_pending_verdict_holds_the_ack_until_the_vehicle_concludes():
+    """The vehicle plans off its tick: the check answers PENDING, the ACK waits for ``conclude``."""
+    from flightstack.mission.protocol import Verdict
+
+    server = MissionServer(check=lambda items: Verdict.PENDING)
+    gcs, other = Gcs(server), Gcs(server, OTHER)
+    gcs.count(len(ITEMS))
+    for it in ITEMS[:-1]:
+        gcs.item(it)
+    assert gcs.item(ITEMS[-1], 0.1) == [] and server.checking == ITEMS and server.mission == ()
+    assert gcs.item(ITEMS[-1], 0.4) == []  # the client re-sends its last item: the ACK is coming
+    busy = other.count(2, 0.5)
+    assert ack_of(busy).type == mavlink.MAV_MISSION_DENIED and "busy" in text_of(busy)
+    assert server.conclude(ITEMS[:-1], None, 0.6) == []  # not the mission awaiting a verdict
+    out = server.conclude(ITEMS, None, 0.7)
+    assert types(out) == ["MISSION_ACK", "MISSION_CURRENT"] and ack_of(out).type == mavlink.MAV_MISSION_ACCEPTED
+    assert server.mission == ITEMS and server.checking is None
+    assert ack_of(gcs.item(ITEMS[-1], 0.8)).type == mavlink.MAV_MISSION_ACCEPTED  # the ACK lost: said again
+
+
+def test_a_pending_verdict_that_refuses_keeps_the_old_mission_and_a_new_upload_drops_the_wait():
+    from flightstack.mission.protocol import Verdict
+
+    verdicts = iter([None, Verdict.PENDING, Verdict.PENDING])
+    server = MissionServer(check=lambda items: next(verdicts))
+    gcs = Gcs(server)
+    gcs.count(1)
+    assert ack_of(gcs.item(ITEMS[0])).type == mavlink.MAV_MISSION_ACCEPTED
+    gcs.count(2)
+    gcs.item(ITEMS[0])
+    gcs.item(ITEMS[1])
+    out = server.conclude(ITEMS[:2], MissionRejection(mavlink.MAV_MISSION_INVALID, 1, "too sharp a turn"), 1.0)
+    assert ack_of(out).type == mavlink.MAV_MISSION_INVALID and "too sharp a turn" in text_of(out)
+    assert server.mission == ITEMS[:1]
+    gcs.count(2)
+    gcs.item(ITEMS[0])
+    gcs.item(ITEMS[1])
+    assert server.checking == ITEMS[:2]
+    gcs.count(3)  # the client gave up waiting and starts again: that verdict is no longer awaited
+    assert server.checking is None and server.conclude(ITEMS[:2], None, 2.0) == []
+    assert server.mission == ITEMS[:1]
