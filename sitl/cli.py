@@ -27,7 +27,6 @@ from flightstack.config import PLANNER_NAMES, vehicle_params
 from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
 
-
 COMPILING = "compiling the plant's kernels, first run only"
 """the first line of a command that finds numba's cache empty (a new install, or the plant's source changed)"""
 

@@ -89,6 +89,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.link.telemetry import STATUSTEXT_CHUNK_CHARS, statustext
 from flightstack.mission.items import MissionItem, MissionLimits, MissionRejection, validate_item, validate_mission
 
+
 class Verdict(Enum):
     PENDING = "pending"
     """the vehicle's verdict on a mission comes later (:meth:`MissionServer.conclude`)"""

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -86,7 +87,7 @@ def test_a_program_that_dies_in_flight_is_reported_at_once_with_its_last_lines(t
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)  # in flight
-        sitl = [k for k in children_of(proc.pid) if "sitl.cli" in open(f"/proc/{k}/cmdline").read()]
+        sitl = [k for k in children_of(proc.pid) if "sitl.cli" in Path(f"/proc/{k}/cmdline").read_text()]
         assert len(sitl) == 1
         os.kill(sitl[0], signal.SIGKILL)
         t0 = time.monotonic()

@@ -401,7 +401,7 @@ class SlowPlanner:
     def __init__(self, monkeypatch, fail=None):
         import threading
 
-        import flightstack.link.ground as ground
+        from flightstack.link import ground
 
         self.release, self.fail, real = threading.Event(), fail, ground._prepare
 

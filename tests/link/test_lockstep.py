@@ -247,7 +247,7 @@ def test_before_the_first_sample_the_vehicle_waits_for_the_simulator_beyond_its_
         time.sleep(2.5)  # longer than the sensor timeout
         assert vehicle.poll() is None, vehicle.communicate()[1]
         sitl = serve(port, hop, log)
-        v_out, v_err, s_err = finish(vehicle, sitl)
+        v_out, v_err, _ = finish(vehicle, sitl)
     finally:
         stop(*(p for p in (vehicle, sitl) if p is not None))
     assert vehicle.returncode == 0, v_err
