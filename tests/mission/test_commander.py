@@ -37,3 +37,31 @@ def test_a_flying_vehicle_cannot_be_disarmed_but_sensor_loss_stops_the_motors(mo
 def test_takeoff_needs_arming_first():
     t = next_mode(Mode.DISARMED, Event.TAKEOFF)
     assert not t.accepted and "arm first" in t.reason
+
+
+D, A, T, H, MI, L, R = Mode.DISARMED, Mode.ARMED, Mode.TAKEOFF, Mode.HOLD, Mode.MISSION, Mode.LAND, Mode.RTL
+EXPECTED = {  # the flight rules, written out here from docs/running.md, not read from the implementation
+    (D, Event.ARM): A, (A, Event.DISARM): D,
+    (A, Event.TAKEOFF): T, (A, Event.START): T,  # a mission started on the ground takes off first
+    (T, Event.TAKEOFF_DONE): H, (T, Event.HOLD): H, (T, Event.LAND): L, (T, Event.RTL): R,
+    (H, Event.START): MI, (H, Event.LAND): L, (H, Event.RTL): R,
+    (MI, Event.START): MI, (MI, Event.MISSION_DONE): H, (MI, Event.HOLD): H, (MI, Event.LAND): L, (MI, Event.RTL): R,
+    (L, Event.HOLD): H, (L, Event.TOUCHDOWN): D,
+    (R, Event.HOLD): H, (R, Event.LAND): L, (R, Event.TOUCHDOWN): D,
+    **{(mode, Event.SENSOR_LOSS): D for mode in Mode},  # motors stopped, whatever the mode
+}
+
+
+def test_the_table_is_the_flight_rules_and_every_mode_can_reach_the_ground():
+    assert dict(TRANSITIONS) == EXPECTED
+    for start in Mode:  # without the sensor-loss shortcut, every mode still has a way down to disarmed
+        seen, todo = {start}, [start]
+        while todo:
+            mode = todo.pop()
+            for (m, event), after in EXPECTED.items():
+                if m is mode and event is not Event.SENSOR_LOSS and after not in seen:
+                    seen.add(after)
+                    todo.append(after)
+        assert Mode.DISARMED in seen, start
+    airborne_to_ground = {(m, e) for (m, e), after in EXPECTED.items() if m.airborne and not after.airborne}
+    assert {e for _, e in airborne_to_ground} <= {Event.TOUCHDOWN, Event.SENSOR_LOSS}  # no disarm in the air

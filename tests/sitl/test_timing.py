@@ -30,7 +30,8 @@ def test_a_timing_run_over_an_impaired_link_reports_latency_drops_stages_and_tra
     assert r["missed_answers"] > 0.15 * r["ticks"]  # lost or later than one period
     assert set(r["stages_us"]) == {"estimate", "predict", "reference", "control", "mixer", "link"}
     assert r["tracking_rmse_m"] < 0.1  # degraded, not lost: the newest command still takes effect
-    assert r["sitl_period_error_us"]["p50"] is not None and r["vehicle_period_error_us"]["p50"] is not None
+    for side in ("sitl_period_error_us", "vehicle_period_error_us"):  # both keep their 250 Hz: the median tick
+        assert 0.0 <= r[side]["p50"] < 4000.0, (side, r[side])  # starts at its deadline, within one 4 ms period
     assert plot.stat().st_size > 20_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
 
