@@ -75,11 +75,11 @@ DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_C
 """items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
 legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb); PX4's
 MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp) returns true for DO_CHANGE_SPEED"""
-VERDICT_WAIT_S = 0.5
-"""how long an upload's MISSION_ACK waits for the planner [s]: well inside the clients' wait for it after the
-last item (MAVSDK: 0.5 s a retry, 5 retries, mavlink_mission_transfer_client.cpp; QGC: 1.5 s,
-PlanManager::_ackTimeoutMilliseconds; gcs: 0.25 s, 5 retries); the planner takes about 0.03 s for a
-100-item survey with legs and 0.4 s for the demo's spiral with the spline"""
+VERDICT_WAIT_S = 0.3
+"""how long an upload's MISSION_ACK waits for the planner [s]: inside the clients' wait for it after the last
+item, before MAVSDK's first timeout even (MAVSDK: 0.5 s a retry, 5 retries, mavlink_mission_transfer_client.cpp;
+QGC: 1.5 s, PlanManager::_ackTimeoutMilliseconds; gcs: 0.25 s, 5 retries); the planner takes about 0.03 s for a
+100-item survey with legs, 0.4 s for the demo's spiral with the spline"""
 LANDED_STATES = {Mode.DISARMED: mavlink.MAV_LANDED_STATE_ON_GROUND, Mode.ARMED: mavlink.MAV_LANDED_STATE_ON_GROUND,
                  Mode.TAKEOFF: mavlink.MAV_LANDED_STATE_TAKEOFF, Mode.HOLD: mavlink.MAV_LANDED_STATE_IN_AIR,
                  Mode.MISSION: mavlink.MAV_LANDED_STATE_IN_AIR, Mode.LAND: mavlink.MAV_LANDED_STATE_LANDING,

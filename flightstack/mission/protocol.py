@@ -124,6 +124,12 @@ ITEM_TIMEOUT_S = 0.25
 RETRIES = 5
 """the spec's most retries of one request"""
 
+FINAL_ACK_REPEATS = 2
+"""the upload's final MISSION_ACK is sent this many more times, FINAL_ACK_SPACING_S apart: a client that does not
+re-send its last item when the ACK is lost (MAVSDK only waits, mavlink_mission_transfer_client.cpp) would
+otherwise fail the upload on one lost datagram; a repeat reaching a client that is done is ignored"""
+FINAL_ACK_SPACING_S = 0.1
+
 NO_MISSION_TOTAL = 0xFFFF
 """MISSION_CURRENT.total with no mission (UINT16_MAX; 0 would mean "not supported")"""
 MISSION_MODE_UNKNOWN, MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 0, 1, 2
@@ -158,12 +164,14 @@ class _Checking:
 
 @dataclass
 class _Linger:
-    """The end of an upload, kept to answer a re-sent last item when the final ACK was lost."""
+    """The end of an upload, kept to answer a re-sent last item when the final ACK was lost, and to repeat the ACK."""
 
     partner: Partner
     seq: int
     reply: list
     until_s: float
+    repeats_left: int = 0
+    next_repeat_s: float = 0.0
 
 
 class MissionServer:
@@ -340,9 +348,15 @@ class MissionServer:
         return self._on_item(src, msg, now_s)
 
     def poll(self, now_s: float) -> list:
-        """The timeouts at ``now_s`` [s]: re-request the awaited upload item, or give the upload up; forget an
-        idle download. Returns the messages to send."""
+        """The timeouts at ``now_s`` [s]: re-request the awaited upload item, or give the upload up; repeat a
+        finished upload's MISSION_ACK (FINAL_ACK_REPEATS); forget an idle download. Returns the messages to
+        send."""
         self._expire(now_s)
+        lg = self._linger
+        if lg is not None and lg.repeats_left > 0 and now_s >= lg.next_repeat_s:
+            lg.repeats_left -= 1
+            lg.next_repeat_s = now_s + FINAL_ACK_SPACING_S
+            return [m for m in lg.reply if m.get_type() == "MISSION_ACK"]
         up = self._transfer
         if not isinstance(up, _Upload) or now_s - up.last_request_s < self.item_timeout_s:
             return []
@@ -451,7 +465,8 @@ class MissionServer:
             reply = [self._ack(src, mavlink.MAV_MISSION_ACCEPTED, _MISSION)]
             self._set_mission(mission)
             out = [*reply, self._current_message()]
-        self._linger = _Linger(src, seq, reply, now_s + self._window_s)
+        self._linger = _Linger(src, seq, reply, now_s + self._window_s, FINAL_ACK_REPEATS,
+                               now_s + FINAL_ACK_SPACING_S)
         return out
 
     def _on_request_list(self, src: Partner, now_s: float) -> list:

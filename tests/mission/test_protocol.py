@@ -584,3 +584,22 @@ def test_a_pending_verdict_that_refuses_keeps_the_old_mission_and_a_new_upload_d
     gcs.count(3)  # the client gave up waiting and starts again: that verdict is no longer awaited
     assert server.checking is None and server.conclude(ITEMS[:2], None, 2.0) == []
     assert server.mission == ITEMS[:1]
+
+
+def test_the_final_ack_is_repeated_for_a_client_that_only_waits_for_it():
+    """MAVSDK does not re-send its last item when the ACK is lost: the vehicle sends the ACK twice more."""
+    from flightstack.mission.protocol import FINAL_ACK_REPEATS, FINAL_ACK_SPACING_S
+
+    server = MissionServer()
+    gcs = Gcs(server)
+    gcs.count(2, 0.0)
+    gcs.item(ITEMS[0], 0.01)
+    assert ack_of(gcs.item(ITEMS[1], 0.02)).type == mavlink.MAV_MISSION_ACCEPTED
+    repeats = [server.poll(0.02 + k * FINAL_ACK_SPACING_S + 1e-6) for k in range(1, 5)]
+    assert [types(r) for r in repeats] == [["MISSION_ACK"]] * FINAL_ACK_REPEATS + [[]] * (4 - FINAL_ACK_REPEATS)
+    assert all(ack_of(r).type == mavlink.MAV_MISSION_ACCEPTED for r in repeats[:FINAL_ACK_REPEATS])
+    gcs.count(2, 1.0)  # a new transaction: nothing of the last one is repeated
+    gcs.item(ITEMS[0], 1.01)
+    gcs.item(ITEMS[1], 1.02)
+    gcs.count(1, 1.03)
+    assert types(server.poll(1.2)) == []
