@@ -10,6 +10,14 @@ The ``legs`` planner also flies lawnmower surveys (``lawnmower``): ``survey`` is
 legs), ``lawn10`` and ``lawn1000`` the same pattern with 1 and 100 rows, for the planning
 time against the number of waypoints (the best of three runs; ``lawn1000`` is not
 re-checked at 1 ms, a check of 1.4 million samples).
+
+``--missions``: instead, each planner (spline, linear, minsnap, legs) plans surveys of 10, 100
+and 1000 mission items through the vehicle's own path, ``plan_mission`` of MissionItems as the
+vehicle plans an upload, at 5 m/s: the lawnmower ``survey`` of ``tests/ground_station/
+test_large_mission.py`` (rows of 10 waypoints 2 m apart, flown back and forth, 3 m up). Each
+row gives the planning time (the best of up to three runs, no more once 1 s is spent),
+the plan's flight duration and path length, and the duration against the straight-leg time
+(straight-leg length / 5 m/s).
 """
 
 from __future__ import annotations
@@ -21,10 +29,13 @@ import time
 
 import numpy as np
 
+from flightstack.mission.items import items_to_enu
 from flightstack.mission.scenarios import load_scenario
+from flightstack.mission.semantics import MissionRefused, plan_mission
 from flightstack.params import VehicleParams
 from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
 from flightstack.trajectory.planning import InfeasibleRequest, plan
+from tests.ground_station.test_large_mission import survey
 
 CASES = [
     ("spiral", "spline", {}),
@@ -50,6 +61,9 @@ SURVEY_ROWS = {"lawn10": 1, "survey": 10, "lawn1000": 100}
 """the lawnmower scenarios: rows of 10 waypoints"""
 FINE_CHECK_MAX_S = 500.0
 """plans longer than this [s] are not re-checked on the 1 ms grid"""
+MISSION_PLANNERS = ("spline", "linear", "minsnap", "legs")
+MISSION_SIZES = (10, 100, 1000)
+MISSION_SPEED_M_S = 5.0
 
 
 def lawnmower(rows: int, cols: int = 10, spacing_m: float = 2.0) -> np.ndarray:
@@ -95,6 +109,43 @@ def run_case(scenario: str, planner: str, request: dict, params: VehicleParams) 
     }
 
 
+def mission_case(planner: str, n: int, params: VehicleParams) -> dict:
+    """Plan an ``n``-item survey (rows of 10) with ``planner`` as the vehicle plans an upload."""
+    items = survey(n // 10, 10)
+    pts = items_to_enu(items, None)
+    row = {"planner": planner, "items": n, "straight_m": float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())}
+    runs = []
+    while len(runs) < 3 and sum(runs) < 1.0:  # the best of three, fewer for a plan that takes a second
+        t0 = time.perf_counter()
+        try:
+            planned = plan_mission(items, params, planner, MISSION_SPEED_M_S)
+        except MissionRefused as exc:
+            return {**row, "plan_s": time.perf_counter() - t0, "refused": str(exc)}
+        runs.append(time.perf_counter() - t0)
+    return {**row, "plan_s": min(runs), "runs": len(runs), "duration_s": planned.duration_s,
+            "length_m": planned.length_m, "notes": list(planned.notes)}
+
+
+def print_missions(rows: list[dict]) -> None:
+    print(f"Surveys planned as the vehicle plans an upload (plan_mission, {MISSION_SPEED_M_S:g} m/s): rows of 10 "
+          "waypoints 2 m apart, back and forth, 3 m up")
+    head = (f"{'planner':<8} {'items':>5} {'plan [s]':>9} {'runs':>4} {'T [s]':>8} {'L [m]':>8} {'straight [m]':>12} "
+            f"{'T / straight-leg time':>21} {'notes':>5}")
+    print(head)
+    print("-" * len(head))
+    for row in rows:
+        start = f"{row['planner']:<8} {row['items']:>5} {row['plan_s']:>9.3f}"
+        if "refused" in row:
+            print(f"{start}      refused: {row['refused']}")
+            continue
+        straight_s = row["straight_m"] / MISSION_SPEED_M_S
+        print(f"{start} {row['runs']:>4} {row['duration_s']:>8.1f} {row['length_m']:>8.1f} {row['straight_m']:>12.1f} "
+              f"{row['duration_s'] / straight_s:>21.2f} {len(row['notes']):>5}")
+    for row in rows:
+        for note in row.get("notes", []):
+            print(f"  note, {row['planner']}, {row['items']} items: {note}")
+
+
 def knot_rate_jump(params: VehicleParams, cubic: bool) -> float:
     """Largest change of the flatness body-rate reference across a knot (ERRATA 11: the cubic's jerk jumps)."""
     from flightstack.model.flatness import FlatnessMap
@@ -109,8 +160,21 @@ def knot_rate_jump(params: VehicleParams, cubic: bool) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.planning", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="one JSON list instead of the table")
+    parser.add_argument("--missions", action="store_true",
+                        help="instead: surveys of 10, 100, 1000 mission items planned by each planner (plan_mission)")
     args = parser.parse_args(argv)
     params = VehicleParams()
+    if args.missions:
+        rows = []
+        for planner in MISSION_PLANNERS:
+            for n in MISSION_SIZES:
+                rows.append(mission_case(planner, n, params))
+                print(f"{planner}, {n} items: {rows[-1]['plan_s']:.3f} s", file=sys.stderr, flush=True)
+        if args.json:
+            print(json.dumps(rows, indent=2))
+        else:
+            print_missions(rows)
+        return 0
     rows = [run_case(s, p, dict(req), params) for s, p, req in CASES]
     if args.json:
         print(json.dumps(rows, indent=2, default=float))

@@ -186,13 +186,30 @@ class LossyProxy(_SocketThread):
     Each datagram, each way, is impaired with probability ``rate``: dropped, duplicated, or held
     back and sent after the next datagram of that direction (at the latest after ``hold_s``),
     the three equally likely, from ``random.Random(seed)``. ``counts`` tallies what was done.
+    Separate rates instead: ``loss``, ``duplicate`` and ``reorder`` (any given replaces ``rate``;
+    one not given is 0), the shares of the datagrams dropped, duplicated and held back, at most
+    one of the three per datagram (so their sum is at most 1).
     """
 
-    def __init__(self, vehicle_port: int, rate: float = 0.2, seed: int = 1, hold_s: float = 0.005):
+    KINDS = ("drop", "duplicate", "reorder")
+
+    def __init__(self, vehicle_port: int, rate: float = 0.2, seed: int = 1, hold_s: float = 0.005, *,
+                 loss: float | None = None, duplicate: float | None = None, reorder: float | None = None):
+        separate = (loss, duplicate, reorder)
+        if all(r is None for r in separate):
+            rates = (rate / 3,) * 3
+        else:
+            rates = tuple(0.0 if r is None else float(r) for r in separate)
+            rate = sum(rates)
+        if min(rates) < 0 or rate > 1:
+            raise ValueError(f"impairment rates {rates} must be >= 0 and add up to at most 1")
         self._front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._back = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         super().__init__("lossy-proxy", self._front, self._back)
         self.rate = rate
+        """the share of the datagrams impaired in any way"""
+        self.rates = rates
+        """the shares dropped, duplicated and held back (``KINDS``)"""
         self.hold_s = hold_s
         self.counts: Counter = Counter()
         self._rng = random.Random(seed)
@@ -213,7 +230,10 @@ class LossyProxy(_SocketThread):
         held, self._held[direction] = self._held[direction], []
         self.counts[direction, "datagrams"] += 1
         if self._rng.random() < self.rate:
-            kind = self._rng.choice(("drop", "duplicate", "reorder"))
+            if len(set(self.rates)) == 1:  # equally likely (``rate`` alone): the draw it has always made
+                kind = self._rng.choice(self.KINDS)
+            else:
+                kind = self._rng.choices(self.KINDS, weights=self.rates)[0]
             self.counts[direction, kind] += 1
             if kind == "duplicate":
                 self._emit(direction, data)
