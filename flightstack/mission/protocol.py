@@ -508,10 +508,14 @@ class MissionServer:
             up.last_request_s = now_s
             return [self._request(up.partner, seq)]
         self._transfer = None
-        return self._refuse(up.partner, MissionRejection(
+        reply = self._refuse(up.partner, MissionRejection(
             mavlink.MAV_MISSION_OPERATION_CANCELLED, seq,
             f"Mission upload gave up: item {seq} of {up.count} not received after {self.retries + 1} requests; "
             "old mission kept."))
+        # as after a finished upload: the cancel repeated, and said again to a re-sent item, lest it be lost
+        self._linger = _Linger(up.partner, seq - 1, reply, now_s + self._window_s, FINAL_ACK_REPEATS,
+                               now_s + FINAL_ACK_SPACING_S)
+        return reply
 
     def _clear(self, src: Partner, mission_type: int) -> list:
         if self._mission:

@@ -603,3 +603,19 @@ def test_the_final_ack_is_repeated_for_a_client_that_only_waits_for_it():
     gcs.item(ITEMS[1], 1.02)
     gcs.count(1, 1.03)
     assert types(server.poll(1.2)) == []
+
+
+def test_a_given_up_upload_repeats_its_cancel_as_a_finished_one_repeats_its_ack():
+    from flightstack.mission.protocol import FINAL_ACK_SPACING_S
+
+    server = MissionServer(retries=1)
+    gcs = Gcs(server)
+    gcs.count(3, 0.0)
+    gcs.item(ITEMS[0], 0.01)  # item 1 never comes: one re-request, then the upload is given up
+    assert types(server.poll(0.01 + ITEM_TIMEOUT_S + 1e-6)) == ["MISSION_REQUEST_INT"]
+    out = server.poll(0.01 + 2 * ITEM_TIMEOUT_S + 2e-6)
+    assert ack_of(out).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    repeat = server.poll(0.01 + 2 * ITEM_TIMEOUT_S + FINAL_ACK_SPACING_S + 3e-6)
+    assert types(repeat) == ["MISSION_ACK"] and ack_of(repeat).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    again = gcs.item(ITEMS[0], 0.7)  # the client re-sends what it sent last: it hears the cancel again
+    assert ack_of(again).type == mavlink.MAV_MISSION_OPERATION_CANCELLED and server.mission == ()
