@@ -22,9 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.ground_station.loopback import LossyProxy  # noqa: E402 - the proxy of the tests
-
-from sitl.processes import free_port, stop_processes  # noqa: E402
+from sitl.processes import free_port, stop_processes
+from tests.ground_station.loopback import LossyProxy
 
 
 def items(n: int, mission_raw):

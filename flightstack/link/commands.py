@@ -7,7 +7,7 @@ What the vehicle accepts:
 | --- | --- | --- |
 | COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks), DISARM (not airborne, even forced: p2 21196) |
 | NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
-| MISSION_START (300) | p1 first item: 0 only | START (on the ground it takes off first; flown already: nothing) |
+| MISSION_START (300) | p1 first, p2 last item (0, 0: the mission as START flies it; p2 0: to its end) | START (on the ground it takes off first; flown already: nothing); with items, that part of the mission (``ground.py``) |
 | DO_SET_MISSION_CURRENT (224) | p1 item (-1: the current), p2 reset 0 or 1 | as MISSION_SET_CURRENT (``ground.py``) |
 | NAV_LAND (21) | | LAND where it is |
 | NAV_RETURN_TO_LAUNCH (20) | | RTL |
@@ -55,6 +55,8 @@ class CommandRequest:
     """REQUEST_MESSAGE: the message to send"""
     mission_seq: int | None = None
     """DO_SET_MISSION_CURRENT: the item to make current (-1: the current one)"""
+    mission_range: tuple[int, int | None] | None = None
+    """MISSION_START: the first and the last item to fly (None: to the end); None: the mission as START flies it"""
     refusal: str | None = None
     """set when the command is understood but its parameters are not acceptable"""
     unsupported: bool = False
@@ -78,9 +80,19 @@ def decode_command(msg) -> CommandRequest:
             return CommandRequest(cmd, refusal=f"takeoff altitude must be in (0, 1000] m above home, got {z:g}")
         return CommandRequest(cmd, Event.TAKEOFF, altitude_m=float(z))
     if cmd == mavlink.MAV_CMD_MISSION_START:
-        if p[0] not in (0.0,) and not math.isnan(p[0]):
-            return CommandRequest(cmd, refusal=f"the mission starts from its first item only (param1 0, got {p[0]:g})")
-        return CommandRequest(cmd, Event.START)
+        # common.xml: p1 "first_item: the first mission item to run", p2 "last_item: the last mission item to run
+        # (after this item is run, the mission ends)"; clients send 0, 0 (or NaN) for the whole mission
+        first, last = (0.0 if math.isnan(v) else v for v in p[:2])
+        for number, value in ((1, first), (2, last)):
+            if not (math.isfinite(value) and value >= 0 and value == int(value)):
+                return CommandRequest(cmd, refusal=f"start mission: param{number} must be an item number, "
+                                                    f"got {value:g}")
+        if (first, last) == (0.0, 0.0):
+            return CommandRequest(cmd, Event.START)
+        if 0 < last < first:
+            return CommandRequest(cmd, refusal=f"start mission: the last item {last:g} comes before the first "
+                                                f"{first:g}")
+        return CommandRequest(cmd, Event.START, mission_range=(int(first), int(last) if last else None))
     if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
         # common.xml: p1 "Mission sequence value to set. -1 for the current mission item", p2 "Reset mission
         # (MAV_BOOL_TRUE). Values not equal to 0 or 1 are invalid" (PX4's navigator_main.cpp DENIES them); there

@@ -14,10 +14,14 @@ hands each message to its service, and sends what they answer:
   (MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT) to every link, as the spec says.
   Progress follows the flight of the mission on the vehicle (a flight of a mission
   uploaded over, or of the autostart one, reports nothing): each START restarts it at the
-  item it flies from; the executive reports the waypoints reached and the end's LAND or
-  RTL at touchdown; NAV_TAKEOFF and DO_CHANGE_SPEED items are reached as soon as they are
-  current. A START while the vehicle flies the very mission a START would fly (a client
-  retrying after a lost COMMAND_ACK) is acknowledged and changes nothing.
+  item it flies from; the executive reports the items reached (waypoints, loiters, delays
+  and DO_JUMPs where they are passed) and the end's LAND or RTL at touchdown; a DO_JUMP taken
+  makes its target current; NAV_TAKEOFF, DO_CHANGE_SPEED and the skipped camera and gimbal
+  items are reached as soon as they are current. A START while the vehicle flies the very
+  mission a START would fly (a client retrying after a lost COMMAND_ACK) is acknowledged and
+  changes nothing. MISSION_START with a first and a last item plans the mission from the one
+  to the other in the tick (as a set-current does) and flies it; out of range, or not
+  flyable, it is DENIED with the reason.
 * commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
   COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
 * parameters: ``link/parameters.py``; a change takes effect at once (flight settings,
@@ -57,12 +61,12 @@ from flightstack.link.background import BackgroundWork, Done
 from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
 from flightstack.link.parameters import Parameter, ParameterServer, ParameterStore, disarmed_only
 from flightstack.messages import SensorData, State
-from flightstack.mission.commander import Event, Mode, Transition
+from flightstack.mission.commander import Event, Mode, Transition, next_mode
 from flightstack.mission.flight import Reached
 from flightstack.mission.geodesy import enu_to_geodetic
-from flightstack.mission.items import MissionItem, MissionRejection
+from flightstack.mission.items import SKIPPED_COMMANDS, MissionItem, MissionRejection
 from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer, Verdict
-from flightstack.mission.semantics import MissionRefused, PlannedMission, items_from, plan_mission
+from flightstack.mission.semantics import MissionRefused, PlannedMission, plan_mission
 from flightstack.vehicle import TickOutput, Vehicle
 
 RESTART_ONLY = {
@@ -71,10 +75,11 @@ RESTART_ONLY = {
     "LOOP_PROGRESS_HZ": "the running loop keeps its rates table: set it in the config file",
 }
 """parameters the running vehicle cannot take: refused with the reason"""
-DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_CHANGE_SPEED})
+DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_CHANGE_SPEED}) | SKIPPED_COMMANDS
 """items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
-legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb); PX4's
-MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp) returns true for DO_CHANGE_SPEED"""
+legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb; the camera and
+gimbal items are skipped); PX4's MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp)
+returns true for DO_CHANGE_SPEED and for each camera and gimbal item"""
 VERDICT_WAIT_S = 0.3
 """how long an upload's MISSION_ACK waits for the planner [s]: inside the clients' wait for it after the last
 item, before MAVSDK's first timeout even (MAVSDK: 0.5 s a retry, 5 retries, mavlink_mission_transfer_client.cpp;
@@ -122,6 +127,8 @@ class GroundLink:
         """the server's mission version ``_loaded`` is of"""
         self._from_seq = 0
         """the item the loaded plan starts at (MISSION_SET_CURRENT plans the mission on from there)"""
+        self._to_seq: int | None = None
+        """the item the loaded plan ends at (MISSION_START's last item), None: the mission's end"""
         self._continuation: tuple[int, PlannedMission] | None = None
         """a set-current accepted this tick: the item and the plan from it, to give the executive"""
         self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
@@ -154,10 +161,12 @@ class GroundLink:
         self.say(mavlink.MAV_SEVERITY_INFO, f"{parameter.name} = {value:g}")
 
     # --- missions ---------------------------------------------------------------------
-    def _plan(self, items: tuple[MissionItem, ...]) -> PlannedMission:
+    def _plan(self, first_seq: int, last_seq: int | None = None) -> PlannedMission:
+        """The server's mission from item ``first_seq`` to ``last_seq`` (None: its end), planned now."""
         loop = self.store.loop_settings()
-        return plan_mission(items, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
-                            self.executive.settings.mission_speed_m_s, home=self.origin_lla)
+        return plan_mission(self.missions.mission, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
+                            self.executive.settings.mission_speed_m_s, home=self.origin_lla, first_seq=first_seq,
+                            last_seq=last_seq)
 
     def _check(self, items: tuple[MissionItem, ...]) -> Verdict:
         """A valid upload: planned, with its references, on the worker; the ACK waits (``conclude``)."""
@@ -216,7 +225,7 @@ class GroundLink:
         """Whether item ``seq`` may become current: the mission from it on must plan (kept for
         :meth:`_continue_from`)."""
         try:
-            self._continuation = (seq, self._plan(tuple(items_from(self.missions.mission, seq))))
+            self._continuation = (seq, self._plan(seq))
         except MissionRefused as exc:
             return f"Cannot continue from item {seq}: {exc}"
         return None
@@ -232,9 +241,11 @@ class GroundLink:
             self._report(t)
             self._made.append(t)
 
-    def _load(self, planned: PlannedMission | None, tables: list | None = None, *, from_seq: int) -> None:
+    def _load(self, planned: PlannedMission | None, tables: list | None = None, *, from_seq: int,
+              to_seq: int | None = None) -> None:
         self.executive.set_mission(planned, tables)
-        self._loaded, self._loaded_version, self._from_seq = planned, self.missions.version, from_seq
+        self._loaded, self._loaded_version = planned, self.missions.version
+        self._from_seq, self._to_seq = from_seq, to_seq
 
     def _is_loaded(self, planned: PlannedMission | None) -> bool:
         """``planned`` is the plan of the mission the server holds now (not one uploaded over, nor the autostart
@@ -331,6 +342,9 @@ class GroundLink:
         if req.mission_seq is not None:
             self._set_current_command(msg, req.mission_seq, link, state, time_usec)
             return
+        if req.mission_range is not None:
+            self._start_range(msg, *req.mission_range, link, state, time_usec)
+            return
         if req.event is Event.START and self.executive.executing is not None \
                 and self.executive.executing is self.executive.mission:
             # a repeated START (its ACK was lost): PX4's Commander accepts a switch to the mode it is in, no change
@@ -352,11 +366,42 @@ class GroundLink:
             return
         altitude = None if req.altitude_m is None or self.executive.home is None else \
             self.executive.home[2] + req.altitude_m
-        t = self.executive.command(req.event, state, time_usec, altitude_m=altitude)
+        self._act(msg, req.event, link, state, time_usec, altitude)
+
+    def _act(self, msg, event: Event, link: int, state: State, time_usec: int, altitude_m: float | None = None) -> None:
+        """The executive does what the command asks; COMMAND_ACK ACCEPTED or DENIED (the STATUSTEXT says why)."""
+        t = self.executive.command(event, state, time_usec, altitude_m=altitude_m)
         self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if t.accepted else mavlink.MAV_RESULT_DENIED)],
                    link)
         self._report(t)
         self._made.append(t)
+
+    def _start_range(self, msg, first: int, last: int | None, link: int, state: State, time_usec: int) -> None:
+        """MISSION_START with its items (common.xml: "first_item: the first mission item to run", "last_item: the
+        last mission item to run (after this item is run, the mission ends)"; None: to the mission's end): the
+        mission from the one to the other is planned in the tick, as a set-current's, and flown. DENIED with the
+        reason when out of range or not flyable; given again while that very flight goes on, ACCEPTED unchanged."""
+        ex, count = self.executive, len(self.missions.mission)
+        span = f"items {first}..{last if last is not None else count - 1}"
+        if (self._from_seq, self._to_seq) == (first, last) and ex.executing is not None \
+                and ex.executing is ex.mission and self._is_loaded(ex.mission):
+            self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
+            self.say(mavlink.MAV_SEVERITY_INFO, f"start mission: {span} are being flown already")
+            return
+        refusal = self._not_startable()
+        if refusal is None and not (first < count and (last is None or last < count)):
+            refusal = mavlink.MAV_RESULT_DENIED, f"cannot fly {span}: the mission has {count} items"
+        if refusal is None and next_mode(ex.mode, Event.START).accepted:  # else the executive says why not
+            try:
+                self._load(self._plan(first, last), from_seq=first, to_seq=last)
+            except MissionRefused as exc:
+                refusal = mavlink.MAV_RESULT_DENIED, f"cannot fly {span}: {exc}"
+        if refusal is not None:
+            result, why = refusal
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {why}")
+            self._send([command_ack(msg, result)], link)
+            return
+        self._act(msg, Event.START, link, state, time_usec)
 
     def _set_current_command(self, msg, seq: int, link: int, state: State, time_usec: int) -> None:
         """MAV_CMD_DO_SET_MISSION_CURRENT: what MISSION_SET_CURRENT does, with a COMMAND_ACK; common.xml: "The
@@ -383,7 +428,11 @@ class GroundLink:
         flown = self._is_loaded(self.executive.flown)
         if isinstance(t, Reached):
             if flown:  # the items between the current one and this one were passed: reached too
-                self._send(self.missions.reached(t.seq))
+                out = self.missions.reached(t.seq)
+                if t.jump_to_seq is not None:  # a DO_JUMP taken: the mission goes on at its target, now current
+                    out = [m for m in out if m.get_type() != "MISSION_CURRENT"] + \
+                        self.missions.set_current(t.jump_to_seq)
+                self._send(out)
                 self._pass_done_items()
             return
         severity = mavlink.MAV_SEVERITY_INFO if t.accepted else mavlink.MAV_SEVERITY_WARNING

@@ -13,9 +13,11 @@ What each mode flies (a phase is a piece of trajectory, or a hold at the last po
   mission's NAV_TAKEOFF, else its first waypoint's; at least ``takeoff_alt_min_m``), then
   HOLD there; a START given on the ground takes off first and then starts the mission.
 * START (MISSION): straight to the mission's first waypoint (after a brake if the reference
-  moves: a START in MISSION flies on from a new current item), then each leg of the planned
-  mission (``semantics.py``: legs, holds, speeds), reporting each waypoint reached within
-  its acceptance radius; at the end HOLD, LAND or RTL as the mission says. The mission's
+  moves: a START in MISSION flies on from a new current item), then each step of the planned
+  mission (``semantics.py``: legs, hovers, speeds), reporting each item reached within its
+  acceptance radius (several at one point one after the other; a hover's items as it begins);
+  at the end HOLD, LAND or RTL as the mission says, or for a NAV_LOITER_UNLIM a hover there in
+  MISSION until a command takes over (the mission is not done). The mission's
   LAND or RTL item is reported reached at the touchdown that ends it (PX4's
   ``MissionBlock::is_mission_item_reached``: a NAV_LAND is reached when landed), unless a
   command took over before.
@@ -53,7 +55,7 @@ import numpy as np
 from flightstack.control.pipeline import ReferenceTable
 from flightstack.messages import Reference, State
 from flightstack.mission.commander import Event, Mode, Transition, next_mode
-from flightstack.mission.semantics import PlannedMission, Segment, Waypoint
+from flightstack.mission.semantics import Hover, PlannedMission, Segment, Waypoint
 from flightstack.trajectory.base import Trajectory
 from flightstack.trajectory.moves import Stop, StraightMove
 
@@ -129,6 +131,8 @@ class Reached:
 
     seq: int
     time_usec: int
+    jump_to_seq: int | None = None
+    """a DO_JUMP taken: the item the mission goes on at"""
 
     accepted = True
     """(as a Transition's: something that happened, not a refused command)"""
@@ -155,10 +159,10 @@ def prearm_failure(state: State, settings: FlightSettings) -> str | None:
 def single_leg_mission(trajectory: Trajectory, waypoints: np.ndarray) -> PlannedMission:
     """A mission of one planned trajectory through ``waypoints`` (seq 0..N-1), ending in a hover."""
     first = trajectory.sample(0.0)
-    wps = tuple(Waypoint(i, np.asarray(p, float), math.nan, 0.0, 0.3) for i, p in enumerate(waypoints))
+    wps = tuple(Waypoint(i, np.asarray(p, float), math.nan, 0.3) for i, p in enumerate(waypoints))
     length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
-    start = Waypoint(0, np.asarray(first.pos, float), float(first.yaw), 0.0, 0.3)
-    return PlannedMission(start, 0.0, (Segment(trajectory, wps[1:], 0.0),), None, "hold", None, length)
+    start = Waypoint(0, np.asarray(first.pos, float), float(first.yaw), 0.3)
+    return PlannedMission(start, (Segment(trajectory, wps[1:]),), None, "hold", None, length)
 
 
 class FlightExecutive:
@@ -301,14 +305,14 @@ class FlightExecutive:
                        for p in self._move(here, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
         self._targets = [] if any(p.reached for p in pieces) else [m.start]
         rest = (m.start.pos, start_yaw if math.isfinite(start_yaw) else 0.0)
-        if m.start_hold_s > 0:
-            if not pieces:  # something to hold after: a standstill at the start
-                pieces.append(self._standstill(*rest))
-            pieces.append(Piece(hold_s=m.start_hold_s))
-        for segment, table in zip(m.segments, self._mission_tables, strict=True):
-            pieces.append(Piece(segment.trajectory, table, reached=segment.waypoints))
-            if segment.hold_s > 0:
-                pieces.append(Piece(hold_s=segment.hold_s))
+        tables = iter(self._mission_tables)
+        for step in m.steps:
+            if isinstance(step, Hover):
+                if not pieces:  # something to hold after: a standstill at the start
+                    pieces.append(self._standstill(*rest))
+                pieces.append(Piece(hold_s=step.hold_s, reached=step.waypoints))
+            else:
+                pieces.append(Piece(step.trajectory, next(tables), reached=step.waypoints))
         self._begin(Mode.MISSION, pieces, apply_usec, rest)  # a mission of one point, where the vehicle is: rest
 
     def _takeoff(self, apply_usec: int, altitude_m: float | None) -> None:
@@ -394,9 +398,10 @@ class FlightExecutive:
     def _reached(self, state: State, time_usec: int) -> list[Reached]:
         out = []
         while self._targets and np.linalg.norm(state.pos - self._targets[0].pos) <= self._targets[0].radius_m:
-            seq = self._targets.pop(0).seq
-            if seq != self.flown.end_seq:  # the NAV_LAND's point: the item is reached at the touchdown
-                out.append(Reached(seq, time_usec))
+            target = self._targets.pop(0)
+            # the NAV_LAND's point: the item is reached at the touchdown; a NAV_LOITER_UNLIM's: never
+            if target.seq != self.flown.end_seq:
+                out.append(Reached(target.seq, time_usec, target.jump_to_seq))
         return out
 
     def _phase_ended(self, state: State, time_usec: int) -> list[Transition]:
@@ -412,6 +417,8 @@ class FlightExecutive:
             if self._start_after_takeoff:
                 self._start_after_takeoff = False
                 done.append(self.command(Event.START, state, time_usec))
+        elif self.mode is Mode.MISSION and self.flown.end == "loiter":
+            pass  # NAV_LOITER_UNLIM: it hovers there, in MISSION, until a command takes over
         elif self.mode is Mode.MISSION:
             self._targets = []
             done.append(self._apply(Event.MISSION_DONE))

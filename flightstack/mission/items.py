@@ -19,11 +19,21 @@ What this stack flies (:func:`validate_item`, :func:`validate_mission`):
 * ``MAV_CMD_NAV_WAYPOINT`` (16), frames LOCAL_ENU, LOCAL_NED, GLOBAL_RELATIVE_ALT(_INT): param1 hold
   time [s] >= 0, param2 acceptance radius [m] >= 0, param3 pass radius [m] (finite), param4 yaw
   [deg] (NaN: keep the yaw mode), x, y, z;
-* ``MAV_CMD_NAV_TAKEOFF`` (22) and ``MAV_CMD_NAV_LAND`` (21), the same frames: param4 yaw [deg]
-  (NaN: keep), x, y, z;
+* ``MAV_CMD_NAV_LOITER_TIME`` (19), the same frames: param1 loiter time [s] >= 0, x, y, z (param2..4,
+  heading, radius and exit of a fixed wing's circle, are not used);
+* ``MAV_CMD_NAV_LOITER_UNLIM`` (17), ``MAV_CMD_NAV_TAKEOFF`` (22) and ``MAV_CMD_NAV_LAND`` (21), the
+  same frames: param4 yaw [deg] (NaN: keep), x, y, z;
 * ``MAV_CMD_NAV_RETURN_TO_LAUNCH`` (20), those frames or MAV_FRAME_MISSION: no field;
 * ``MAV_CMD_DO_CHANGE_SPEED`` (178), those frames or MAV_FRAME_MISSION: param1 speed type 0..3,
-  param2 speed [m/s] in (0, max].
+  param2 speed [m/s] in (0, max];
+* ``MAV_CMD_NAV_DELAY`` (93) and ``MAV_CMD_CONDITION_DELAY`` (112), those frames or MAV_FRAME_MISSION:
+  param1 delay [s] >= 0 (NAV_DELAY's -1, a time of day in param2..4, is refused: the vehicle has no
+  clock of day);
+* ``MAV_CMD_DO_JUMP`` (177), those frames or MAV_FRAME_MISSION: param1 the target item (an item of
+  the mission), param2 the repeat count, a whole number >= 0 (-1, "forever", is refused: a mission
+  is planned whole before it is flown);
+* the camera and gimbal items of :data:`SKIPPED_COMMANDS`, any frame, no field checked: accepted and
+  skipped (the vehicle has neither), as PX4 does without a camera or gimbal.
 
 Fields a command does not use are not checked (MAVLink senders fill them with 0 or NaN). The
 positional commands need x and y (this stack plans through them; "current position" markers are
@@ -70,11 +80,35 @@ GLOBAL_RELATIVE_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavli
 POSITION_FRAMES = frozenset({mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_FRAME_LOCAL_NED}) | GLOBAL_RELATIVE_FRAMES
 """the frames this stack accepts for items with a position"""
 
-POSITION_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND})
+POSITION_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
+                               mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_LOITER_UNLIM})
 """commands whose x, y, z are a position (the rows of :func:`items_to_enu`)"""
-FRAMELESS_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_CHANGE_SPEED})
+YAW_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
+                          mavlink.MAV_CMD_NAV_LOITER_UNLIM})
+"""positional commands whose param4 is a yaw [deg] (NAV_LOITER_TIME's is a fixed wing's exit)"""
+DELAY_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_DELAY, mavlink.MAV_CMD_CONDITION_DELAY})
+"""commands whose param1 is a delay [s]: a hover where the vehicle is"""
+FRAMELESS_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_CHANGE_SPEED,
+                                mavlink.MAV_CMD_DO_JUMP}) | DELAY_COMMANDS
 """commands that use no position: MAV_FRAME_MISSION is accepted for them too"""
-SUPPORTED_COMMANDS = POSITION_COMMANDS | FRAMELESS_COMMANDS
+CAMERA_COMMANDS = frozenset({
+    mavlink.MAV_CMD_DO_DIGICAM_CONFIGURE, mavlink.MAV_CMD_DO_DIGICAM_CONTROL, mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+    mavlink.MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL, mavlink.MAV_CMD_DO_TRIGGER_CONTROL, mavlink.MAV_CMD_DO_CONTROL_VIDEO,
+    mavlink.MAV_CMD_IMAGE_START_CAPTURE, mavlink.MAV_CMD_IMAGE_STOP_CAPTURE, mavlink.MAV_CMD_VIDEO_START_CAPTURE,
+    mavlink.MAV_CMD_VIDEO_STOP_CAPTURE, mavlink.MAV_CMD_OBLIQUE_SURVEY, mavlink.MAV_CMD_SET_CAMERA_MODE,
+    mavlink.MAV_CMD_SET_CAMERA_ZOOM, mavlink.MAV_CMD_SET_CAMERA_FOCUS,
+})
+"""camera items: PX4 accepts them in a mission (``FeasibilityChecker::checkMissionItemValidity``) and passes each
+at once (``MissionBlock::is_mission_item_reached``); DO_DIGICAM_CONFIGURE is not in PX4's list, ArduPilot flies it"""
+GIMBAL_COMMANDS = frozenset({
+    mavlink.MAV_CMD_DO_MOUNT_CONFIGURE, mavlink.MAV_CMD_DO_MOUNT_CONTROL, mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+    mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE, mavlink.MAV_CMD_DO_SET_ROI, mavlink.MAV_CMD_DO_SET_ROI_LOCATION,
+    mavlink.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET, mavlink.MAV_CMD_DO_SET_ROI_NONE,
+})
+"""gimbal and region-of-interest items, accepted and passed at once by PX4 as the camera items are"""
+SKIPPED_COMMANDS = CAMERA_COMMANDS | GIMBAL_COMMANDS
+"""items accepted and skipped: this vehicle has no camera and no gimbal"""
+SUPPORTED_COMMANDS = POSITION_COMMANDS | FRAMELESS_COMMANDS | SKIPPED_COMMANDS
 
 SPEED_TYPES = frozenset({0, 1, 2, 3})
 """MAV_CMD_DO_CHANGE_SPEED param1: airspeed, ground speed, climb speed, descent speed (SPEED_TYPE)"""
@@ -280,6 +314,34 @@ def _finite(item: MissionItem, name: str, what: str, nan_ok: bool = False) -> Mi
     return _reject(_PARAM_CODES[name], item, f"{what} ({name}) is {v!r}, not a finite number.")
 
 
+def _non_negative(item: MissionItem, what: str, unit: str) -> MissionRejection | None:
+    """param1 as a finite quantity >= 0 (a time)."""
+    if (bad := _finite(item, "param1", what)) is not None:
+        return bad
+    if item.param1 < 0.0:
+        return _reject(mavlink.MAV_MISSION_INVALID_PARAM1, item,
+                       f"{what} (param1) is {item.param1:g} {unit}; it must not be negative.")
+    return None
+
+
+def _is_count(value: float) -> bool:
+    return math.isfinite(value) and value >= 0.0 and value == int(value)
+
+
+def _check_jump(item: MissionItem) -> MissionRejection | None:
+    if not _is_count(item.param1):
+        return _reject(mavlink.MAV_MISSION_INVALID_PARAM1, item,
+                       f"the target (param1) is {item.param1:g}; it must be an item number.")
+    if item.param2 == -1.0:
+        return _reject(mavlink.MAV_MISSION_INVALID_PARAM2, item,
+                       "repeating forever (param2 -1) is not supported: the vehicle plans a mission whole before it "
+                       "flies it; give a repeat count.")
+    if not _is_count(item.param2):
+        return _reject(mavlink.MAV_MISSION_INVALID_PARAM2, item,
+                       f"the repeat count (param2) is {item.param2:g}; it must be a whole number >= 0.")
+    return None
+
+
 def _check_params(item: MissionItem, limits: MissionLimits) -> MissionRejection | None:
     cmd = item.command
     if cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
@@ -292,7 +354,16 @@ def _check_params(item: MissionItem, limits: MissionLimits) -> MissionRejection 
         if item.param2 < 0.0:
             return _reject(mavlink.MAV_MISSION_INVALID_PARAM2, item,
                            f"acceptance radius (param2) is {item.param2:g} m; it must not be negative.")
-    if cmd in POSITION_COMMANDS:
+    if cmd == mavlink.MAV_CMD_NAV_LOITER_TIME:
+        return _non_negative(item, "loiter time", "s")
+    if cmd in DELAY_COMMANDS:
+        if cmd == mavlink.MAV_CMD_NAV_DELAY and item.param1 == -1.0:
+            return _reject(mavlink.MAV_MISSION_INVALID_PARAM1, item,
+                           "a delay until a time of day (param1 -1) is not supported; give the delay in seconds.")
+        return _non_negative(item, "delay", "s")
+    if cmd == mavlink.MAV_CMD_DO_JUMP:
+        return _check_jump(item)
+    if cmd in YAW_COMMANDS:
         return _finite(item, "param4", "yaw", nan_ok=True)
     if cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
         if not (math.isfinite(item.param1) and item.param1 in SPEED_TYPES):
@@ -351,8 +422,12 @@ def validate_item(item: MissionItem, limits: MissionLimits = MissionLimits(),
         return _reject(mavlink.MAV_MISSION_UNSUPPORTED, item,
                        f"mission type {enum_name('MAV_MISSION_TYPE', item.mission_type)} is not supported.")
     if item.command not in SUPPORTED_COMMANDS:
-        names = ", ".join(enum_name("MAV_CMD", c).removeprefix("MAV_CMD_") for c in sorted(SUPPORTED_COMMANDS))
-        return _reject(mavlink.MAV_MISSION_UNSUPPORTED, item, f"this command is not supported; use one of {names}.")
+        flown = POSITION_COMMANDS | FRAMELESS_COMMANDS
+        names = ", ".join(enum_name("MAV_CMD", c).removeprefix("MAV_CMD_") for c in sorted(flown))
+        return _reject(mavlink.MAV_MISSION_UNSUPPORTED, item,
+                       f"this command is not supported; use one of {names} (or a camera or gimbal item, skipped).")
+    if item.command in SKIPPED_COMMANDS:  # not flown: nothing of it is used
+        return None
     frames = POSITION_FRAMES | ({mavlink.MAV_FRAME_MISSION} if item.command in FRAMELESS_COMMANDS else set())
     if item.frame not in frames:
         names = ", ".join(enum_name("MAV_FRAME", f).removeprefix("MAV_FRAME_") for f in sorted(frames))
@@ -382,14 +457,17 @@ def validate_mission(items: Sequence[MissionItem], limits: MissionLimits = Missi
     for item in items:
         if (bad := validate_item(item, limits, home)) is not None:
             return bad
+        if item.command == mavlink.MAV_CMD_DO_JUMP and item.param1 >= len(items):
+            return _reject(mavlink.MAV_MISSION_INVALID_PARAM1, item,
+                           f"the target (param1) is item {item.param1:g}; the mission has items 0..{len(items) - 1}.")
     return None
 
 
 def items_to_enu(items: Iterable[MissionItem], home: Sequence[float] | None = None) -> np.ndarray:
     """Positions [m] in world ENU (x east, y north, z up), shape (N, 3), of the positional items in order.
 
-    Only items whose command is in :data:`POSITION_COMMANDS` give a row (RTL and DO_* items have
-    no position). LOCAL_ENU is taken as is, LOCAL_NED becomes (y, x, -z); GLOBAL_RELATIVE_ALT(_INT)
+    Only items whose command is in :data:`POSITION_COMMANDS` give a row (RTL, delays and DO_* items
+    have no position). LOCAL_ENU is taken as is, LOCAL_NED becomes (y, x, -z); GLOBAL_RELATIVE_ALT(_INT)
     items are converted with WGS-84 about ``home`` = (lat [deg], lon [deg], alt [m AMSL]), their
     altitude being above home. Raises ValueError for another frame, a missing coordinate, or a
     global item without ``home``.

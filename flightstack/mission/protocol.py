@@ -214,6 +214,8 @@ class MissionServer:
         self._linger: _Linger | None = None
         self._text_id = 0
         self._last_stream_s: float | None = None
+        self._last_sent: tuple[int, int, int, int] | None = None
+        """(seq, total, mission_state, mission_mode) of the last MISSION_CURRENT made"""
         self._last_rejection: MissionRejection | None = None
 
     # --- state ------------------------------------------------------------------------------------------------------
@@ -300,10 +302,13 @@ class MissionServer:
         return out
 
     def mission_current(self, now_s: float) -> list:
-        """[MISSION_CURRENT] when the stream is due (first call, then every ``stream_period_s``), else []."""
-        if self._last_stream_s is not None and now_s - self._last_stream_s < self.stream_period_s:
+        """[MISSION_CURRENT] when the stream is due (first call, then every ``stream_period_s``), or when what it
+        says has changed since it was last sent (the vehicle stopped or started executing the mission), else []."""
+        due = self._last_stream_s is None or now_s - self._last_stream_s >= self.stream_period_s
+        if not due and self._current_fields() == self._last_sent:
             return []
-        self._last_stream_s = now_s
+        if due:
+            self._last_stream_s = now_s
         return [self._current_message()]
 
     # --- the protocol -----------------------------------------------------------------------------------------------
@@ -561,9 +566,13 @@ class MissionServer:
     def _ack(self, partner: Partner, result: int, mission_type: int):
         return mavlink.MAVLink_mission_ack_message(partner[0], partner[1], result, mission_type)
 
-    def _current_message(self):
+    def _current_fields(self) -> tuple[int, int, int, int]:
         total = len(self._mission) if self._mission else NO_MISSION_TOTAL
-        return mavlink.MAVLink_mission_current_message(self._current_seq, total, self.mission_state, self.mission_mode)
+        return self._current_seq, total, self.mission_state, self.mission_mode
+
+    def _current_message(self):
+        self._last_sent = self._current_fields()
+        return mavlink.MAVLink_mission_current_message(*self._last_sent)
 
     def _refuse(self, partner: Partner, rejection: MissionRejection, *, mission_type: int = _MISSION,
                 severity: int = mavlink.MAV_SEVERITY_ERROR) -> list:

@@ -86,12 +86,12 @@ def test_refusal_carries_the_result_and_the_vehicle_text():
     server = MissionServer(1, 1)
     client = client_for(MemoryLink(server))
     client.upload(mission(3))
-    bad = [*mission(2), MissionItem(2, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_JUMP)]
+    bad = [*mission(2), MissionItem(2, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_DO_WINCH)]
     with pytest.raises(MissionError) as info:
         client.upload(bad)
     err = info.value
     assert err.result is MissionResult.UNSUPPORTED
-    assert err.statustext.startswith("Item 2 (MAV_CMD_DO_JUMP): this command is not supported")
+    assert err.statustext.startswith("Item 2 (MAV_CMD_DO_WINCH): this command is not supported")
     assert str(err) == f"Vehicle 1/1 refused the mission upload: MAV_MISSION_UNSUPPORTED: {err.statustext}"
     assert server.mission == tuple(mission(3))
 

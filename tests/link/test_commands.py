@@ -46,7 +46,8 @@ def test_command_int_takes_its_altitude_from_z():
 
 @pytest.mark.parametrize("command, params, words", [
     (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.5,), "must be 1 or 0"),
-    (mavlink.MAV_CMD_MISSION_START, (3.0,), "first item only"),
+    (mavlink.MAV_CMD_MISSION_START, (3.0, 1.0), "comes before the first"),
+    (mavlink.MAV_CMD_MISSION_START, (1.5,), "param1 must be an item number"),
     (mavlink.MAV_CMD_DO_SET_MODE, (0.0, 3.0), "custom mode"),
     (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1.0), "cannot be set"),
     (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (-2.0,), "item number or -1"),

@@ -1,5 +1,6 @@
 """The vehicle's ground-station services (link/ground.py) against an in-memory link, the vehicle in process."""
 
+import itertools
 import math
 
 import numpy as np
@@ -391,7 +392,8 @@ def test_progress_after_a_mission_uploaded_in_flight_is_the_new_missions():
     assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED  # flies the new one
     assert rig.current() == (0, 3, mavlink.MISSION_STATE_ACTIVE, 1)
     rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the new mission")
-    assert rig.reached() == [0, 1, 2] and rig.current() == (2, 3, mavlink.MISSION_STATE_COMPLETE, 1)
+    # complete, and in HOLD no longer executing it: MISSION_CURRENT says so as the mode changes, not a second later
+    assert rig.reached() == [0, 1, 2] and rig.current() == (2, 3, mavlink.MISSION_STATE_COMPLETE, 2)
     assert np.linalg.norm(rig.world.plant.pos - [2.0, 2.0, 3.0]) < 0.05
 
 
@@ -498,3 +500,149 @@ def test_by_default_a_waypoint_mission_is_flown_in_legs_within_its_acceptance_ra
     assert rig.upload([wp(0, 0, 0, 2), corner, wp(2, 3, 3, 2)]) == mavlink.MAV_MISSION_ACCEPTED
     (segment,) = rig.executive.mission.segments
     assert type(segment.trajectory).__name__ == "Legs" and list(segment.trajectory.radii_m) == [0.3, 1.5, 0.3]
+
+
+def fly_recording(rig, done, max_s, what):
+    """Tick until ``done()``; return [(time [s], plant position)] and {seq: time [s] of its MISSION_ITEM_REACHED}."""
+    track, reached_at = [], {}
+    for _ in range(round(max_s / 0.004)):
+        rig.tick()
+        track.append((rig.now, rig.world.plant.pos.copy()))
+        for seq in rig.reached():
+            reached_at.setdefault(seq, rig.now)
+        if done():
+            return track, reached_at
+    raise AssertionError(f"no {what} within {max_s:g} s")
+
+
+def time_near(track, point, within_m=0.05):
+    return 0.004 * sum(np.linalg.norm(pos - point) < within_m for _, pos in track)
+
+
+def currents(rig):
+    """the seqs of MISSION_CURRENT, each change once"""
+    seqs = [m.seq for m in rig.endpoint.of("MISSION_CURRENT")]
+    return [s for k, s in enumerate(seqs) if k == 0 or s != seqs[k - 1]]
+
+
+def started(rig, mission, *start_params):
+    assert rig.upload(mission) == mavlink.MAV_MISSION_ACCEPTED
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START, *start_params) == mavlink.MAV_RESULT_ACCEPTED
+
+
+@pytest.mark.timeout(180)
+def test_loiters_and_delays_hover_their_time_and_every_item_is_reached_in_turn():
+    rig = Rig()
+    mission = [item(0, mavlink.MAV_CMD_NAV_TAKEOFF, z=2.0), wp(1, 0, 0, 2),
+               item(2, mavlink.MAV_CMD_NAV_LOITER_TIME, 2, 0, 2, param1=2.0),
+               item(3, mavlink.MAV_CMD_NAV_DELAY, frame=mavlink.MAV_FRAME_MISSION, param1=1.5), wp(4, 2, 2, 2),
+               item(5, mavlink.MAV_CMD_CONDITION_DELAY, frame=mavlink.MAV_FRAME_MISSION, param1=1.0), wp(6, 0, 2, 2)]
+    started(rig, mission)
+    track, at = fly_recording(rig, lambda: rig.executive.mode is Mode.HOLD, 60.0, "the end of the mission")
+    assert rig.reached() == [0, 1, 2, 3, 4, 5, 6]
+    assert rig.current() == (6, 7, mavlink.MISSION_STATE_COMPLETE, 2)
+    assert currents(rig)[-7:] == [0, 1, 2, 3, 4, 5, 6]
+    # the loiter is reached within its radius, as the leg slows to its end; the delay when the 2 s loiter is over
+    assert 2.0 <= at[3] - at[2] <= 2.8
+    assert at[5] - at[4] == pytest.approx(0.0, abs=0.01)  # the condition delay where item 4 is reached
+    assert 3.5 <= time_near(track, [2, 0, 2]) <= 4.3  # 2 s of loiter and 1.5 s of delay, and the way in and out
+    assert 1.0 <= time_near(track, [2, 2, 2]) <= 1.8
+
+
+@pytest.mark.timeout(180)
+def test_a_jump_repeated_twice_reports_each_item_with_its_own_seq_and_the_current_item_follows():
+    rig = Rig()
+    mission = [wp(0, 0, 0, 2), wp(1, 2, 0, 2), wp(2, 2, 2, 2),
+               item(3, mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION, param1=1, param2=2), wp(4, 0, 2, 2)]
+    started(rig, mission)
+    track, _ = fly_recording(rig, lambda: rig.executive.mode is Mode.HOLD, 90.0, "the end of the mission")
+    assert rig.reached() == [0, 1, 2, 3, 1, 2, 3, 1, 2, 3, 4]
+    assert currents(rig)[-11:] == [0, 1, 2, 3, 1, 2, 3, 1, 2, 3, 4]
+    assert rig.current() == (4, 5, mavlink.MISSION_STATE_COMPLETE, 2)
+    corner = np.array([2.0, 2.0, 2.0])
+    passes = sum(1 for (_, a), (_, b) in itertools.pairwise(track)
+                 if np.linalg.norm(a - corner) >= 0.3 > np.linalg.norm(b - corner))
+    assert passes == 3  # the corner of the loop flown three times
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("bad, code, words", [
+    (item(2, mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION, param1=0, param2=-1),
+     mavlink.MAV_MISSION_INVALID_PARAM2, "repeating forever"),
+    (item(2, mavlink.MAV_CMD_NAV_DELAY, frame=mavlink.MAV_FRAME_MISSION, param1=-1, param2=12),
+     mavlink.MAV_MISSION_INVALID_PARAM1, "time of day"),
+    (item(2, mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION, param1=0, param2=600),
+     mavlink.MAV_MISSION_INVALID, "repeat fewer times"),
+])
+def test_endless_jumps_time_of_day_delays_and_oversized_loops_are_refused_keeping_the_old_mission(bad, code, words):
+    rig = Rig()
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    first = rig.executive.mission
+    assert rig.upload([wp(0, 0, 0, 2), wp(1, 2, 0, 2), bad]) == code
+    assert words in texts(rig.endpoint)
+    assert rig.ground.missions.mission == tuple(SQUARE) and rig.executive.mission is first
+
+
+@pytest.mark.timeout(180)
+def test_an_unlimited_loiter_hovers_in_the_mission_until_the_operator_moves_it_on():
+    rig = Rig()
+    mission = [wp(0, 0, 0, 2), item(1, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 2, 0, 2), wp(2, 2, 2, 2)]
+    started(rig, mission)
+    rig.until(lambda: 0 in rig.reached(), 30.0, "item 0")
+    rig.tick(round(15.0 / 0.004))
+    assert rig.executive.mode is Mode.MISSION and rig.reached() == [0]  # not reached, the mission not done
+    assert rig.current() == (1, 3, mavlink.MISSION_STATE_ACTIVE, 1)
+    assert np.linalg.norm(rig.world.plant.pos - [2.0, 0.0, 2.0]) < 0.05
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 2))
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 30.0, "the end of the mission")
+    assert rig.reached() == [0, 2] and rig.current() == (2, 3, mavlink.MISSION_STATE_COMPLETE, 2)
+
+
+@pytest.mark.timeout(180)
+def test_mission_start_with_a_first_and_last_item_flies_only_those():
+    """common.xml MAV_CMD_MISSION_START: "first_item: the first mission item to run", "last_item: the last mission
+    item to run (after this item is run, the mission ends)"."""
+    rig = Rig()
+    assert rig.upload(SQUARE) == mavlink.MAV_MISSION_ACCEPTED
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START, 2, 7) == mavlink.MAV_RESULT_DENIED
+    assert "cannot fly items 2..7: the mission has 4 items" in texts(rig.endpoint)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START, 1, 2) == mavlink.MAV_RESULT_ACCEPTED  # takes off first
+    rig.until(lambda: 1 in rig.reached(), 40.0, "item 1")
+    ex = rig.executive
+    flown, phase = ex.flown, ex.phase
+    assert rig.command(mavlink.MAV_CMD_MISSION_START, 1, 2) == mavlink.MAV_RESULT_ACCEPTED  # again: no change
+    assert ex.flown is flown and ex.phase is phase
+    rig.until(lambda: ex.mode is Mode.HOLD, 40.0, "the end of items 1..2")
+    rig.tick(250)  # the 1 Hz stream: no longer executing it
+    assert rig.reached() == [1, 2] and rig.current() == (3, 4, mavlink.MISSION_STATE_PAUSED, 2)
+    assert np.linalg.norm(rig.world.plant.pos - [3.0, 3.0, 2.0]) < 0.05  # hovering at item 2, not 3
+
+
+@pytest.mark.timeout(180)
+def test_a_survey_with_camera_and_gimbal_items_is_flown_skipping_them_with_one_text_per_kind():
+    rig = Rig()
+    frame = mavlink.MAV_FRAME_MISSION
+    mission = [item(0, mavlink.MAV_CMD_NAV_TAKEOFF, z=2.0),
+               item(1, mavlink.MAV_CMD_DO_MOUNT_CONTROL, frame=frame, param1=-90.0),
+               item(2, mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST, frame=frame, param1=2.0), wp(3, 0, 0, 2),
+               item(4, mavlink.MAV_CMD_IMAGE_START_CAPTURE, frame=frame), wp(5, 3, 0, 2),
+               item(6, mavlink.MAV_CMD_IMAGE_START_CAPTURE, frame=frame), wp(7, 3, 1.5, 2), wp(8, 0, 1.5, 2),
+               item(9, mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST, frame=frame, param1=0.0)]
+    assert rig.upload(mission) == mavlink.MAV_MISSION_ACCEPTED
+    chunks = {}
+    for m in rig.endpoint.of("STATUSTEXT"):  # texts longer than 50 characters come in chunks of one id
+        chunks[m.id] = chunks.get(m.id, "") + m.text
+    said = list(chunks.values())
+    assert [t for t in said if "skipped" in t] == [
+        "1 DO_MOUNT_CONTROL item skipped: the vehicle has no gimbal",
+        "2 DO_SET_CAM_TRIGG_DIST items skipped: the vehicle has no camera",
+        "2 IMAGE_START_CAPTURE items skipped: the vehicle has no camera"]
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    rig.until(lambda: 3 in rig.reached(), 30.0, "the first waypoint")
+    assert rig.reached() == [0, 1, 2, 3, 4] and rig.current()[0] == 5  # item 4 passed as soon as it was current
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the survey")
+    assert rig.reached() == list(range(10)) and rig.current() == (9, 10, mavlink.MISSION_STATE_COMPLETE, 2)
+    assert np.linalg.norm(rig.world.plant.pos - [0.0, 1.5, 2.0]) < 0.05

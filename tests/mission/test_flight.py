@@ -259,3 +259,46 @@ def test_a_takeoff_with_nothing_to_climb_rests_and_is_done_instead_of_failing():
     assert executive.phase is not None and np.allclose(executive.at(0.1).sample.pos, 0.0)
     events = [t.reason.split(":")[0] for k in range(1, 60) for t in executive.update(s, k * 4000)]
     assert events == ["takeoff done"] and executive.mode is Mode.HOLD
+
+
+def looped_items():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flightstack.mission.items import MissionItem
+
+    def at(seq, command, x, y, z=2.0, **params):
+        return MissionItem(seq, mavlink.MAV_FRAME_LOCAL_ENU, command, x=round(x * 1e4), y=round(y * 1e4), z=z,
+                           **params)
+
+    wp, loiter = mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_TIME
+    return [at(0, wp, 0, 0), at(1, loiter, 3, 0, param1=1.5), at(2, wp, 3, 3),
+            MissionItem(3, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_JUMP, param1=0, param2=1), at(4, wp, 0, 3)]
+
+
+@pytest.mark.timeout(120)
+def test_a_loop_with_a_loiter_is_flown_twice_reporting_each_item_as_it_is_passed():
+    from flightstack.mission.commander import Event
+
+    commands = [(lambda t, mode, ev: t > 0.2, Event.ARM, {}), (lambda t, mode, ev: t > 0.3, Event.START, {}),
+                (lambda t, mode, ev: mode is Mode.HOLD, Event.LAND, {})]
+    rows, events, _ = commanded_flight(commands, looped_items(), max_s=90.0)
+    assert [e for e in events if e.startswith("reached")] == [f"reached item {s}" for s in (0, 1, 2, 3, 0, 1, 2, 3, 4)]
+    at_loiter = [r for r in rows if r[3] is Mode.MISSION and np.linalg.norm(r[2] - [3.0, 0.0, 2.0]) < 1e-6]
+    # the reference rests there 1.5 s a pass (and is within 1e-6 m of it for the last ticks of the leg in)
+    assert len(at_loiter) * 0.004 == pytest.approx(2 * 1.5, abs=0.15)
+
+
+@pytest.mark.timeout(120)
+def test_an_unlimited_loiter_keeps_the_vehicle_hovering_in_the_mission():
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flightstack.mission.commander import Event
+    from flightstack.mission.items import MissionItem
+
+    items = [*mission_items()[:2], MissionItem(2, mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+                                               x=40000, y=40000, z=2.5)]
+    commands = [(lambda t, mode, ev: t > 0.2, Event.ARM, {}), (lambda t, mode, ev: t > 0.3, Event.START, {})]
+    rows, events, _ = commanded_flight(commands, items, max_s=30.0)
+    assert rows[-1][3] is Mode.MISSION and "mission done" not in events
+    assert [e for e in events if e.startswith("reached")] == ["reached item 0", "reached item 1"]  # never item 2
+    assert np.linalg.norm(rows[-1][1] - [4.0, 4.0, 2.5]) < 0.02

@@ -32,6 +32,10 @@ TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 LAND = mavlink.MAV_CMD_NAV_LAND
 RTL = mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH
 SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED
+LOITER_TIME = mavlink.MAV_CMD_NAV_LOITER_TIME
+LOITER_UNLIM = mavlink.MAV_CMD_NAV_LOITER_UNLIM
+JUMP = mavlink.MAV_CMD_DO_JUMP
+MISSION = mavlink.MAV_FRAME_MISSION
 REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 ENU = mavlink.MAV_FRAME_LOCAL_ENU
@@ -123,7 +127,25 @@ def test_item_field_checks_and_nan_equality():
 LIMITS = MissionLimits(max_items=5, altitude_min_m=0.0, altitude_max_m=100.0, max_speed_m_s=12.0, max_distance_m=500.0)
 R = mavlink
 CASES = {
-    "unsupported command": (MissionItem(0, REL_INT, mavlink.MAV_CMD_DO_JUMP), R.MAV_MISSION_UNSUPPORTED),
+    "unsupported command": (MissionItem(0, REL_INT, mavlink.MAV_CMD_DO_SET_SERVO), R.MAV_MISSION_UNSUPPORTED),
+    "unsupported condition": (MissionItem(0, MISSION, mavlink.MAV_CMD_CONDITION_YAW), R.MAV_MISSION_UNSUPPORTED),
+    "loiter time negative": (MissionItem(0, REL_INT, LOITER_TIME, param1=-2.0, x=LAT_E7, y=LON_E7, z=5.0),
+                             R.MAV_MISSION_INVALID_PARAM1),
+    "loiter time NaN": (MissionItem(0, REL_INT, LOITER_TIME, param1=math.nan, x=LAT_E7, y=LON_E7, z=5.0),
+                        R.MAV_MISSION_INVALID_PARAM1),
+    "loiter without a position": (MissionItem(0, REL_INT, LOITER_UNLIM, x=INT32_MAX, y=LON_E7, z=5.0),
+                                  R.MAV_MISSION_INVALID_PARAM5_X),
+    "loiter in MAV_FRAME_MISSION": (MissionItem(0, MISSION, LOITER_TIME, param1=3.0), R.MAV_MISSION_UNSUPPORTED_FRAME),
+    "unlimited loiter yaw inf": (MissionItem(0, REL_INT, LOITER_UNLIM, param4=math.inf, x=LAT_E7, y=LON_E7, z=5.0),
+                                 R.MAV_MISSION_INVALID_PARAM4),
+    "delay negative": (MissionItem(0, MISSION, mavlink.MAV_CMD_NAV_DELAY, param1=-2.0), R.MAV_MISSION_INVALID_PARAM1),
+    "condition delay NaN": (MissionItem(0, MISSION, mavlink.MAV_CMD_CONDITION_DELAY, param1=math.nan),
+                            R.MAV_MISSION_INVALID_PARAM1),
+    "delay in a body frame": (MissionItem(0, mavlink.MAV_FRAME_BODY_FRD, mavlink.MAV_CMD_NAV_DELAY, param1=1.0),
+                              R.MAV_MISSION_UNSUPPORTED_FRAME),
+    "jump target -1": (MissionItem(0, MISSION, JUMP, param1=-1.0, param2=1.0), R.MAV_MISSION_INVALID_PARAM1),
+    "jump target 1.5": (MissionItem(0, MISSION, JUMP, param1=1.5, param2=1.0), R.MAV_MISSION_INVALID_PARAM1),
+    "jump repeat 0.5": (MissionItem(0, MISSION, JUMP, param1=0.0, param2=0.5), R.MAV_MISSION_INVALID_PARAM2),
     "fence item": (waypoint(mission_type=mavlink.MAV_MISSION_TYPE_FENCE), R.MAV_MISSION_UNSUPPORTED),
     "AMSL frame": (waypoint(frame=mavlink.MAV_FRAME_GLOBAL_INT), R.MAV_MISSION_UNSUPPORTED_FRAME),
     "waypoint in MAV_FRAME_MISSION": (waypoint(frame=mavlink.MAV_FRAME_MISSION), R.MAV_MISSION_UNSUPPORTED_FRAME),
@@ -176,7 +198,35 @@ VALID = {
     "RTL in MAV_FRAME_MISSION": MissionItem(0, mavlink.MAV_FRAME_MISSION, RTL, param1=math.nan, z=math.nan),
     "RTL in a global frame": MissionItem(0, REL_INT, RTL),
     "speed": MissionItem(0, mavlink.MAV_FRAME_MISSION, SPEED, param1=1, param2=12.0, param3=-1.0, z=math.nan),
+    "loiter time (fixed-wing params unused)": MissionItem(0, REL_INT, LOITER_TIME, param1=5.0, param2=1.0,
+                                                          param3=-20.0, param4=math.inf, x=LAT_E7, y=LON_E7, z=5.0),
+    "unlimited loiter": MissionItem(0, ENU, LOITER_UNLIM, param3=10.0, param4=math.nan, x=10_000, y=0, z=3.0),
+    "delay": MissionItem(0, MISSION, mavlink.MAV_CMD_NAV_DELAY, param1=4.0, param2=-1, param3=-1, param4=-1),
+    "condition delay": MissionItem(0, REL_INT, mavlink.MAV_CMD_CONDITION_DELAY, param1=0.0),
+    "jump": MissionItem(0, MISSION, JUMP, param1=3.0, param2=2.0, param3=math.nan),
+    "camera trigger distance": MissionItem(0, MISSION, mavlink.MAV_CMD_DO_SET_CAM_TRIGG_DIST, param1=25.0),
+    "image capture, any frame": MissionItem(0, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_IMAGE_START_CAPTURE,
+                                            param1=math.nan, x=INT32_MAX, z=math.inf),
+    "gimbal": MissionItem(0, MISSION, mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, param1=-90.0, param2=math.nan),
+    "region of interest": MissionItem(0, REL_INT, mavlink.MAV_CMD_DO_SET_ROI_LOCATION, x=LAT_E7, y=LON_E7, z=2.0),
 }
+
+
+@pytest.mark.timeout(10)
+def test_time_of_day_delays_and_endless_jumps_are_refused_saying_why():
+    """NAV_DELAY param1 -1 waits for a time of day (param2..4), DO_JUMP param2 -1 repeats forever: neither is flown."""
+    clock = validate_item(MissionItem(2, MISSION, mavlink.MAV_CMD_NAV_DELAY, param1=-1.0, param2=14.0), LIMITS)
+    assert clock.result == mavlink.MAV_MISSION_INVALID_PARAM1 and "time of day" in clock.message
+    forever = validate_item(MissionItem(2, MISSION, JUMP, param1=0.0, param2=-1.0), LIMITS)
+    assert forever.result == mavlink.MAV_MISSION_INVALID_PARAM2 and "repeating forever" in forever.message
+
+
+@pytest.mark.timeout(10)
+def test_a_jump_must_target_an_item_of_the_mission():
+    items = [waypoint(seq=0, z=5.0), waypoint(seq=1, z=6.0), MissionItem(2, MISSION, JUMP, param1=3.0, param2=1.0)]
+    got = validate_mission(items, LIMITS)
+    assert (got.result, got.seq) == (mavlink.MAV_MISSION_INVALID_PARAM1, 2) and "items 0..2" in got.message
+    assert validate_mission([*items[:2], dataclasses.replace(items[2], param1=0.0)], LIMITS) is None
 
 
 @pytest.mark.timeout(10)

@@ -619,3 +619,17 @@ def test_a_given_up_upload_repeats_its_cancel_as_a_finished_one_repeats_its_ack(
     assert types(repeat) == ["MISSION_ACK"] and ack_of(repeat).type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     again = gcs.item(ITEMS[0], 0.7)  # the client re-sends what it sent last: it hears the cancel again
     assert ack_of(again).type == mavlink.MAV_MISSION_OPERATION_CANCELLED and server.mission == ()
+
+
+def test_mission_current_goes_out_when_the_vehicle_stops_executing_not_only_at_1_hz():
+    executing = [True]
+    server = MissionServer(executing=lambda: executing[0])
+    gcs = Gcs(server)
+    gcs.count(1)
+    gcs.item(ITEMS[0])
+    assert types(server.mission_current(0.0)) == ["MISSION_CURRENT"]  # the stream's first
+    assert server.mission_current(0.1) == []  # nothing changed, not due
+    executing[0] = False  # e.g. a HOLD command
+    (msg,) = server.mission_current(0.2)
+    assert msg.mission_mode == 2 and server.mission_current(0.3) == []
+    assert types(server.mission_current(1.0)) == ["MISSION_CURRENT"]  # due again
