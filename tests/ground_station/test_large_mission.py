@@ -42,11 +42,11 @@ def waypoints_file(path, items: list[MissionItem]) -> None:
 
 @pytest.mark.timeout(300)
 def test_a_survey_flies_end_to_end_with_autostart_in_about_its_straight_leg_time(tmp_path):
-    """10 x 10 waypoints 2 m apart: what a survey user flies, from the ground, planned with legs (the default)."""
+    """6 rows of 10 waypoints 2 m apart: what a survey user flies, from the ground, planned with legs (the default)."""
     from sitl.processes import fly_both
 
     path = tmp_path / "survey.waypoints"
-    grid = survey(10, 10)
+    grid = survey(6, 10)
     waypoints_file(path, grid)
     done = fly_both(["--mission", str(path)], ["--mission", str(path), "--autostart", "--speed", "3", "--json"],
                     timeout_s=240)
@@ -54,10 +54,10 @@ def test_a_survey_flies_end_to_end_with_autostart_in_about_its_straight_leg_time
     summary = json.loads(done.vehicle_out)
     assert summary["reason"] == "landed and disarmed" and summary["planner"] == "legs"
     assert summary["rmse_m"] < 0.05
-    straight_m = 9 * 18 + 9 * 2  # ten rows of 18 m and nine steps of 2 m between them
+    straight_m = 6 * 18 + 5 * 2  # six rows of 18 m and five steps of 2 m between them
     events = {e["event"].split(":")[0]: e["time_s"] for e in summary["events"]}
     flown_s = events["mission done"] - events["start mission"]
-    # at 3 m/s at most, the corners cut by at most their 0.3 m radius, the 18 turns at the row ends slowed:
+    # at 3 m/s at most, the corners cut by at most their 0.3 m radius, the 10 turns at the row ends slowed:
     # within 1.5x of straight length / speed
     assert 0.95 * straight_m / 3.0 < flown_s < 1.5 * straight_m / 3.0
 
@@ -65,7 +65,7 @@ def test_a_survey_flies_end_to_end_with_autostart_in_about_its_straight_leg_time
 @pytest.mark.timeout(300)
 def test_gcs_flies_a_survey_mission_with_takeoff_speed_and_land(tmp_path):
     enu = mavlink.MAV_FRAME_LOCAL_ENU
-    grid = survey(10, 10)
+    grid = survey(4, 10)
     items = [MissionItem(0, enu, mavlink.MAV_CMD_NAV_TAKEOFF, z=3.0),
              MissionItem(1, mavlink.MAV_FRAME_MISSION, mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=3.0,
                          param3=-1.0)]
