@@ -268,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("waypoints", metavar="WAYPOINTS",
                    help="a QGC WPL 110 file, or a scenario name: spiral, linear63")
     p.add_argument("--planner", choices=PLANNER_NAMES[1:],
-                   help="default: the scenario's own, else spline")
+                   help="default: the scenario's own, else legs")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--time", type=float, metavar="T", help="total time [s]; refused if too short")
     req.add_argument("--speed", type=float, metavar="V",
@@ -298,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reject unsigned and wrongly signed messages (needs --signing-key)")
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="default: the config's [loop], else successive")
     p.add_argument("--planner", choices=PLANNER_NAMES[1:],
-                   help="default: the config's, else the scenario's own, else spline")
+                   help="default: the config's, else the scenario's own, else legs")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V",
                      help="with --autostart: fly the mission at this speed [m/s] (as flightstack plan --speed)")
