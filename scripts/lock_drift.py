@@ -1,15 +1,18 @@
-"""Compare what is installed in this environment with the lock (``constraints.txt``).
+"""Compare a resolution of ``pyproject.toml`` with the lock (``constraints.txt``).
 
-    python scripts/lock_drift.py constraints.txt
+    python scripts/lock_drift.py constraints.txt [--report REPORT.json]
 
-Prints each locked package whose installed version differs (``numpy 2.4.6 -> 2.5.0``) or is
-missing, and each installed package the lock does not name (a new dependency), and exits 1
-when there is any; 0 when the environment holds exactly the locked versions. ``.ci/run`` runs it in a fresh environment resolved without the lock, so that it
-tests the newest versions ``pyproject.toml`` allows whenever they are not the locked ones.
+With ``--report``, the packages of a pip installation report (what ``pip install --dry-run
+--ignore-installed --report REPORT.json -e '.[test]'`` would install today, without the lock);
+without it, what is installed in this environment. Prints each locked package whose version
+differs (``numpy 2.4.6 -> 2.5.0``) or is missing, and each package the lock does not name (a
+new dependency), and exits 1 when there is any; 0 when they are exactly the locked versions.
+``.ci/run`` resolves without the lock and, when this finds drift, tests those newest versions.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from importlib import metadata
@@ -34,11 +37,21 @@ def locked(path: str) -> dict[str, str]:
     return pins
 
 
+def reported(path: str) -> dict[str, str]:
+    """name -> version of what a pip installation report (``--report``) would install."""
+    with open(path) as fh:
+        report = json.load(fh)
+    return {normalized(i["metadata"]["name"]): i["metadata"]["version"] for i in report["install"]}
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) != 1:
+    if len(argv) not in (1, 3) or (len(argv) == 3 and argv[1] != "--report"):
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
         return 2
-    installed = {normalized(d.metadata["Name"]): d.version for d in metadata.distributions()}
+    if len(argv) == 3:
+        installed = reported(argv[2])
+    else:
+        installed = {normalized(d.metadata["Name"]): d.version for d in metadata.distributions()}
     pins = locked(argv[0])
     drift = [f"{name} {version} -> {installed.get(name, 'not installed')}"
              for name, version in sorted(pins.items()) if installed.get(name) != version]

@@ -44,3 +44,23 @@ def test_drift_names_changed_missing_and_new_packages(tmp_path, monkeypatch, cap
                    "lock drift: newdep 0.1 is not in the lock"]
     monkeypatch.setattr(drift.metadata, "distributions", lambda: [Dist("NumPy", "1.0.0"), Dist("py.serial", "3.5")])
     assert drift.main([str(lock)]) == 0
+
+
+def test_drift_reads_a_pip_installation_report(tmp_path, capsys):
+    """What .ci/run gives it: pip's --dry-run --report of a resolution without the lock."""
+    import json
+
+    lock = tmp_path / "constraints.txt"
+    lock.write_text("numpy==1.0.0\nscipy==1.1.0\n")
+    report = tmp_path / "report.json"
+
+    def write(*pairs):
+        report.write_text(json.dumps({"version": "1", "install": [
+            {"metadata": {"name": name, "version": version}} for name, version in pairs]}))
+
+    write(("numpy", "1.0.0"), ("SciPy", "1.1.0"), ("flightstack", "0.1.0"))
+    assert drift_module().main([str(lock), "--report", str(report)]) == 0
+    write(("numpy", "1.0.1"), ("scipy", "1.1.0"))
+    assert drift_module().main([str(lock), "--report", str(report)]) == 1
+    assert capsys.readouterr().out.strip() == "lock drift: numpy 1.0.0 -> 1.0.1"
+    assert drift_module().main([str(lock), "--bad", str(report)]) == 2
