@@ -67,7 +67,7 @@ from flightstack.mission.wpl import (
     scan_items,
     wpl_text,
 )
-from ground_station.plan_files import PlanFormatError, mission_to_plan, plan_to_mission
+from ground_station.plan_files import PlanFormatError, mission_to_plan, not_writable, plan_to_mission
 
 __all__ = ["COLUMNS", "HEADER", "Mission", "MissionFileError", "is_plan_file", "read_mission", "read_mission_file",
            "write_mission_file"]
@@ -181,11 +181,8 @@ def _wpl_text(name: str, items: Sequence[MissionItem], home_lla: tuple[float, fl
         0, 0, 0, mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0, lat, lon, alt,
         mavlink.MAV_MISSION_TYPE_MISSION))
     for i, it in enumerate(items):
-        if it.seq != i:
-            raise MissionFileError(f"{name}: item {i} has sequence number {it.seq}; items must be numbered 0..n-1")
-        if it.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
-            raise MissionFileError(f"{name}: item {i} has mission type {it.mission_type}; "
-                                   f"a QGC WPL file holds only MAV_MISSION_TYPE_MISSION (0) items")
+        if (problem := not_writable(i, it)) is not None:
+            raise MissionFileError(f"{name}: {problem}")
         if not (INT32_MIN <= it.x <= INT32_MAX and INT32_MIN <= it.y <= INT32_MAX):
             raise MissionFileError(f"{name}: item {i} has x = {it.x}, y = {it.y}; both must fit an int32")
     try:

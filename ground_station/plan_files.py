@@ -244,16 +244,23 @@ def _json_number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+def not_writable(index: int, item: MissionItem) -> str | None:
+    """Why item ``index`` of a mission cannot go into a mission file (.plan or WPL 110), or None."""
+    if item.seq != index:
+        return f"item {index} has sequence number {item.seq}; items must be numbered 0..n-1"
+    if item.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
+        return (f"item {index} has mission type {item.mission_type}; a mission file holds only "
+                "MAV_MISSION_TYPE_MISSION (0) items")
+    return None
+
+
 def mission_to_plan(items: Sequence[MissionItem], home_lla: Sequence[float] | None) -> dict:
     """The .plan document of ``items`` (numbered 0..n-1, mission type MISSION) and the planned home
     (lat [deg], lon [deg], alt [m AMSL]; None: nulls); :class:`PlanFormatError` for items it cannot hold."""
     entries = []
     for i, it in enumerate(items):
-        if it.seq != i:
-            raise PlanFormatError(f"item {i} has sequence number {it.seq}; items must be numbered 0..n-1")
-        if it.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
-            raise PlanFormatError(f"item {i} has mission type {it.mission_type}; only MAV_MISSION_TYPE_MISSION (0) "
-                                  f"items go into a plan's mission")
+        if (problem := not_writable(i, it)) is not None:
+            raise PlanFormatError(problem)
         param1 = it.param1
         if it.command == mavlink.MAV_CMD_DO_JUMP:
             if not (param1.is_integer() and 0 <= param1 < len(items)):

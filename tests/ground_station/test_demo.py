@@ -63,12 +63,21 @@ def test_the_demo_flies_the_spiral_from_a_cold_start_and_leaves_the_log_and_the_
     assert str(out.resolve()) in stdout
 
 
+def demo(tmp_path) -> subprocess.Popen:
+    """``gcs demo`` started, its output in ``tmp_path / "d"``."""
+    return subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(tmp_path / "d")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def in_flight(tmp_path) -> bool:
+    return wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)
+
+
 @pytest.mark.timeout(120)
 def test_ctrl_c_stops_all_three_cleanly(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(tmp_path / "d")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = demo(tmp_path)
     try:
-        assert wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)  # in flight
+        assert in_flight(tmp_path)
         kids = children_of(proc.pid)
         assert len(kids) == 2  # sitl and flightstack
         proc.send_signal(signal.SIGINT)
@@ -83,10 +92,9 @@ def test_ctrl_c_stops_all_three_cleanly(tmp_path):
 
 @pytest.mark.timeout(120)
 def test_a_program_that_dies_in_flight_is_reported_at_once_with_its_last_lines(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(tmp_path / "d")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = demo(tmp_path)
     try:
-        assert wait_for(tmp_path / "d" / "vehicle.log", "armed -> takeoff", 60)  # in flight
+        assert in_flight(tmp_path)
         sitl = [k for k in children_of(proc.pid) if "sitl.cli" in Path(f"/proc/{k}/cmdline").read_text()]
         assert len(sitl) == 1
         os.kill(sitl[0], signal.SIGKILL)
