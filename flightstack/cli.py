@@ -62,12 +62,16 @@ def _params(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    # imported here: planning pulls in scipy and mavwp, which `flightstack params` does not need
-    from flightstack.mission.scenarios import flight_request
-    from flightstack.mission.wpl import WaypointFileError, parse_home
-    from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
-    from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+    """A scenario, or a file with --time, is one trajectory through its waypoints; any other file is a mission."""
+    from flightstack.mission.scenarios import SCENARIOS
 
+    if args.waypoints in SCENARIOS or args.time is not None:
+        return _plan_trajectory(args)
+    return _plan_mission(args)
+
+
+def _failure(args: argparse.Namespace):
+    """How ``flightstack plan`` says no: JSON for a script that asked for it, always a line on stderr."""
     def fail(message: str, status: int = EXIT_BAD_INPUT, report=None, shortest=None) -> int:
         if args.json:  # a script asked for JSON: it gets JSON, also when the answer is no
             out = {**(report.summary() if report is not None else {"feasible": False}), "error": message}
@@ -76,7 +80,45 @@ def _plan(args: argparse.Namespace) -> int:
             print(json.dumps(out, indent=2))
         print(f"flightstack plan: {message}", file=sys.stderr)
         return status
+    return fail
 
+
+def _write_plot(args: argparse.Namespace, result, waypoints, checker, title: str) -> int:
+    from flightstack.trajectory.plot import plot_plan
+
+    try:
+        plot_plan(result, waypoints, checker, args.plot, title=title)
+    except (OSError, ValueError) as exc:
+        print(f"flightstack plan: cannot write the plot {args.plot}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def _print_rows(rows) -> None:
+    for name, value in rows:
+        print(f"  {name:<18} {value}")
+
+
+def _report_rows(report, limits) -> list[tuple[str, str]]:
+    return [
+        ("duration", f"{report.duration_s:.2f} s"),
+        ("path length", f"{report.length_m:.2f} m"),
+        ("peak speed", f"{report.peak_speed_m_s:.2f} m/s"),
+        ("peak acceleration", f"{report.peak_accel_m_s2:.2f} m/s^2"),
+        ("peak tilt", f"{report.peak_tilt_deg:.1f} deg (limit {limits.tilt_max_deg:g})"),
+        ("rotor speeds", f"{report.rotor_speed_min_rad_s:.1f} .. {report.rotor_speed_max_rad_s:.1f} rad/s"),
+        ("feasible", f"{'yes' if report.feasible else 'NO'}: {report.worst.describe()}"),
+    ]
+
+
+def _plan_trajectory(args: argparse.Namespace) -> int:
+    # imported here: planning pulls in scipy and mavwp, which `flightstack params` does not need
+    from flightstack.mission.scenarios import flight_request
+    from flightstack.mission.wpl import WaypointFileError, parse_home
+    from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
+    from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
+
+    fail = _failure(args)
     try:
         params = vehicle_params(args.config)
         limits = Limits(tilt_max_deg=args.tilt_max, rotor_margin=args.rotor_margin)
@@ -102,28 +144,103 @@ def _plan(args: argparse.Namespace) -> int:
     else:
         kind = {"spline": " (thesis cubic, C2)" if args.cubic else " (quintic, C4)"}.get(planner, "")
         print(f"Plan: {planner}{kind} through {len(wps)} waypoints of {wps.source}")
-        rows = [
-            ("duration", f"{report.duration_s:.2f} s"),
-            ("path length", f"{report.length_m:.2f} m"),
-            ("peak speed", f"{report.peak_speed_m_s:.2f} m/s"),
-            ("peak acceleration", f"{report.peak_accel_m_s2:.2f} m/s^2"),
-            ("peak tilt", f"{report.peak_tilt_deg:.1f} deg (limit {limits.tilt_max_deg:g})"),
-            ("rotor speeds", f"{report.rotor_speed_min_rad_s:.1f} .. {report.rotor_speed_max_rad_s:.1f} rad/s"),
-            ("feasible", f"{'yes' if report.feasible else 'NO'}: {report.worst.describe()}"),
-        ]
+        rows = _report_rows(report, limits)
         if result.shortest_time_s is not None:
             rows.append(("shortest feasible", f"{result.shortest_time_s:.2f} s"))
-        rows += [("note", note) for note in result.notes]
-        for name, value in rows:
-            print(f"  {name:<18} {value}")
+        _print_rows(rows + [("note", note) for note in result.notes])
     if args.plot:
-        from flightstack.trajectory.plot import plot_plan
+        if _write_plot(args, result, wps.positions, FeasibilityChecker(params, limits),
+                       f"{wps.source}: {len(wps)} waypoints"):
+            return EXIT_BAD_INPUT
+        if not args.json:
+            print(f"  {'figure':<18} {args.plot}")
+    return 0 if report.feasible else EXIT_INFEASIBLE
 
-        try:
-            plot_plan(result, wps.positions, FeasibilityChecker(params, limits), args.plot,
-                      f"{wps.source}: {len(wps)} waypoints")
-        except (OSError, ValueError) as exc:
-            print(f"flightstack plan: cannot write the plot {args.plot}: {exc}", file=sys.stderr)
+
+ENDS = {"land": "lands at item {seq}", "rtl": "returns to launch at item {seq} and lands",
+        "hold": "hovers at the last waypoint, then lands (as gcs fly and --autostart end it)",
+        "loiter": "loiters at item {seq} until a command (NAV_LOITER_UNLIM): the dry run ends there"}
+"""``flightstack plan``'s words for how a mission ends (``PlannedMission.end``)"""
+
+
+def _plan_mission(args: argparse.Namespace) -> int:
+    """A mission file as the vehicle flies it once uploaded: the vehicle's checks (``validate_mission``), its
+    mission semantics and planner (``plan_mission``), and its flight executive, dry-run (``mission/dry_run.py``)."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flightstack.mission.dry_run import dry_run, straight_leg_length_m
+    from flightstack.mission.files import MissionFileError, read_mission
+    from flightstack.mission.items import POSITION_COMMANDS, MissionLimits, items_to_enu, validate_mission
+    from flightstack.mission.semantics import DONE_WHEN_CURRENT, MissionRefused, plan_mission
+    from flightstack.mission.wpl import parse_home
+    from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
+    from flightstack.trajectory.planning import Plan
+
+    fail = _failure(args)
+    if args.cubic:
+        return fail("--cubic plans a scenario, or a file's waypoints in a --time; a mission file is flown with "
+                    "the vehicle's planner")
+    try:
+        config = load_config(args.config) if args.config else Config()
+        params, limits = config.vehicle, Limits(tilt_max_deg=args.tilt_max, rotor_margin=args.rotor_margin)
+        mission = read_mission(args.waypoints)
+        if args.home:
+            home, home_from = parse_home(args.home), "--home"
+        elif mission.home_lla is not None:
+            home, home_from = mission.home_lla, "the file's home"
+        else:
+            home, home_from = config.loop.origin_lla, "the vehicle's origin ([loop] origin_lla)"
+        speed = args.speed if args.speed is not None else config.flight.mission_speed_m_s
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"--speed must be positive, got {speed:g}")
+    except (ParamError, MissionFileError, ValueError) as exc:
+        return fail(str(exc))
+    planner = args.planner or config.loop.planner or WAYPOINT_PLANNER
+    items = mission.items
+    rejection = validate_mission(items, MissionLimits(), home)
+    if rejection is not None:
+        return fail(f"the vehicle refuses this mission: {rejection.message}", EXIT_INFEASIBLE)
+    try:
+        planned = plan_mission(items, params, planner, speed, limits, home=home)
+    except MissionRefused as exc:
+        return fail(f"the vehicle refuses this mission: {exc}", EXIT_INFEASIBLE)
+    flight = dry_run(planned, config.flight, round(1e6 / config.loop.rate_hz))
+    report = FeasibilityChecker(params, limits).check(flight.trajectory)
+    modes = flight.mode_times()
+    straight_m = straight_leg_length_m(planned)
+    reached = flight.reached
+    done_when_current = sum(it.command in DONE_WHEN_CURRENT for it in items)
+    speed_changes = any(it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED for it in items)
+    summary = {**report.summary(), "planner": planner, "speed_m_s": speed, "items": len(items),
+               "home_lla": list(home), "mission_s": modes.get("mission", 0.0), "flight_s": flight.duration_s,
+               "mission_length_m": planned.length_m, "straight_length_m": straight_m, "end": planned.end,
+               "end_seq": planned.end_seq, "items_reached": len(reached), "items_done_when_current": done_when_current, "notes": list(planned.notes),
+               "events": [{"time_s": e.time_s, "event": e.text, **({"seq": e.seq} if e.seq is not None else {})}
+                          for e in flight.events]}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"Mission: {len(items)} items of {args.waypoints}, planned with {planner} at {speed:g} m/s and flown "
+              "as the vehicle flies it (arm, take off, the mission, its end); global items about "
+              f"{home_from}")
+        spent = ", ".join(f"{mode} {t:.1f} s" for mode, t in modes.items() if t > 0)
+        mission_s = modes.get("mission", 0.0)
+        ratio = (f"; {mission_s / (straight_m / speed):.2f} x its straight legs at {speed:g} m/s"
+                 if straight_m and not speed_changes else "")
+        until = "touchdown" if flight.end == "landed" else "the loiter"
+        rows = [("flight", f"{flight.duration_s:.1f} s from arming to {until} ({spent})"),
+                ("mission", f"{planned.length_m:.1f} m in {mission_s:.1f} s (straight legs {straight_m:.1f} m{ratio})"),
+                ("items reached", f"{len(reached)} in flight" + (f", the last at {reached[-1].time_s:.1f} s" if reached
+                                                                 else "") + f"; {done_when_current} when they become "
+                 "current (takeoff, speed, camera and gimbal items)"),
+                ("end", ENDS[planned.end].format(seq=planned.end_seq))]
+        rows += _report_rows(report, limits)[2:]  # the whole flight's peaks and verdict
+        _print_rows(rows + [("note", note) for note in planned.notes])
+    if args.plot:
+        waypoints = items_to_enu([it for it in items if it.command in POSITION_COMMANDS], home)
+        result = Plan(planner, flight.trajectory, report, None, planned.notes)
+        if _write_plot(args, result, waypoints, FeasibilityChecker(params, limits),
+                       f"{args.waypoints}: {len(items)} items, the whole flight"):
             return EXIT_BAD_INPUT
         if not args.json:
             print(f"  {'figure':<18} {args.plot}")

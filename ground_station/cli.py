@@ -1,7 +1,7 @@
 """``gcs``: the ground station's command line.
 
     gcs [--link udpin:127.0.0.1:14550] [--signing-key K] mission upload FILE | download [FILE] | clear
-        (FILE: QGC WPL 110 .waypoints or QGroundControl .plan, ground_station/missions.py)
+        (FILE: QGC WPL 110 .waypoints or QGroundControl .plan, flightstack/mission/files.py)
     gcs [--link ...] param list | get NAME | set NAME VALUE
     gcs [--link ...] fly FILE [--log FILE.tlog] [--timeout S]
     gcs log FILE.tlog
@@ -39,8 +39,8 @@ def _progress(done: int, total: int) -> None:
 
 
 def _mission(args) -> int:
+    from flightstack.mission.files import read_mission_file, write_mission_file
     from ground_station.mission_client import MissionClient
-    from ground_station.missions import read_mission_file, write_mission_file
 
     items = read_mission_file(args.file) if args.action == "upload" else None
     with _session(args) as s:
@@ -146,9 +146,9 @@ def _start_mission(s, timeout_s: float) -> None:
 def _fly(args) -> int:
     from pymavlink.dialects.v20 import common as mavlink
 
+    from flightstack.mission.files import read_mission_file
     from ground_station.client import CommandError
     from ground_station.mission_client import MissionClient
-    from ground_station.missions import read_mission_file
 
     items = read_mission_file(args.file)
     tlog = Path(args.log) if args.log else default_tlog()
@@ -263,9 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from flightstack.mission.files import MissionFileError
     from ground_station.client import CommandError, NoVehicle
     from ground_station.mission_client import MissionError
-    from ground_station.missions import MissionFileError
     from ground_station.param_client import ParamError
     from ground_station.plots import PlotOutputError
     from ground_station.telemetry import TelemetryLogError

@@ -25,9 +25,9 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightstack.mission.files import write_mission_file
 from flightstack.mission.items import MissionItem, float_to_xy
 from flightstack.mission.scenarios import load_scenario
-from ground_station.missions import write_mission_file
 
 DEMO_SPEED_M_S = 4.0
 """the thesis's spiral speed"""

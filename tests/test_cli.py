@@ -65,10 +65,14 @@ def test_plan_a_file_with_each_planner(tmp_path):
     rows = [(0, 0, 1), (4, 0, 1), (4, 4, 2), (0, 4, 2)]
     wp.write_text("QGC WPL 110\n" + "".join(
         f"{i}\t0\t4\t16\t0\t0\t0\tnan\t{x}\t{y}\t{z}\t1\n" for i, (x, y, z) in enumerate(rows)))
-    for planner in ("spline", "linear", "minsnap"):
+    for planner in ("spline", "linear", "minsnap", "legs"):
         proc = run("flightstack", "plan", str(wp), "--planner", planner)
         assert proc.returncode == 0, proc.stderr
-        assert "feasible           yes" in proc.stdout and "duration" in proc.stdout
+        assert "feasible           yes" in proc.stdout and "from arming to touchdown" in proc.stdout
+        if planner != "legs":  # legs flies speeds, not times
+            proc = run("flightstack", "plan", str(wp), "--planner", planner, "--time", "20")  # one trajectory
+            assert proc.returncode == 0, proc.stderr
+            assert "feasible           yes" in proc.stdout and "duration           20.00 s" in proc.stdout
 
 
 @pytest.mark.parametrize("waypoints", [
@@ -86,7 +90,49 @@ def test_plan_takes_item_0_of_a_file_as_its_home(tmp_path, waypoints):
                   + "\n")
     proc = run("flightstack", "plan", str(wp), "--planner", "linear", "--json")
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["length_m"] == pytest.approx(8.0, abs=0.05)  # 4 m, then 4 m: 3 waypoints, not 4
+    # 4 m, then 4 m: 3 waypoints, not 4
+    assert json.loads(proc.stdout)["mission_length_m"] == pytest.approx(8.0, abs=0.05)
+
+
+MISSION_LINES = [  # QGC's home line, then what a user's mission holds, every kind the vehicle flies or skips
+    "0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1",
+    "1\t0\t3\t22\t0\t0\t0\tnan\t47.397742\t8.545594\t5\t1",  # NAV_TAKEOFF to 5 m
+    "2\t0\t2\t178\t1\t3\t-1\t0\t0\t0\t0\t1",  # DO_CHANGE_SPEED 3 m/s
+    "3\t0\t3\t16\t0\t1\t0\tnan\t47.39783\t8.545594\t5\t1",  # a waypoint 9.8 m north
+    "4\t0\t3\t16\t2\t0\t0\tnan\t47.39783\t8.54572\t6\t1",  # 9.5 m east of it, hold 2 s
+    "5\t0\t2\t206\t5\t0\t1\t0\t0\t0\t0\t1",  # DO_SET_CAM_TRIGG_DIST: skipped
+    "6\t0\t3\t19\t3\t0\t0\tnan\t47.397742\t8.54572\t5\t1",  # NAV_LOITER_TIME 3 s
+    "7\t0\t2\t20\t0\t0\t0\t0\t0\t0\t0\t1",  # RTL
+]
+
+
+def test_plan_a_mission_file_as_the_vehicle_flies_it(tmp_path):
+    """Takeoff, speed, hold, loiter, a camera item and RTL: the vehicle's semantics and its executive, dry-run."""
+    wp = tmp_path / "mission.waypoints"
+    wp.write_text("\n".join(["QGC WPL 110", *MISSION_LINES]) + "\n")
+    proc = run("flightstack", "plan", str(wp), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["feasible"] and out["end"] == "rtl" and out["items"] == 7 and out["planner"] == "legs"
+    modes = [e["event"] for e in out["events"] if "seq" not in e]
+    assert modes == ["armed", "takeoff", "hold", "mission", "hold", "rtl", "disarmed"]
+    assert [e["seq"] for e in out["events"] if "seq" in e] == [2, 3, 5, 6]  # waypoints, the loiter, RTL at touchdown
+    assert out["items_reached"] + out["items_done_when_current"] == 7  # takeoff, speed, camera: done when current
+    assert out["peak_speed_m_s"] == pytest.approx(3.0, abs=0.01)  # the DO_CHANGE_SPEED's, not the default 2 m/s
+    assert out["flight_s"] > out["mission_s"] + 2.0 + 3.0  # the mission holds 2 s and loiters 3 s, and more is flown
+    assert "DO_SET_CAM_TRIGG_DIST" in " ".join(out["notes"])
+    text = run("flightstack", "plan", str(wp), "--plot", str(tmp_path / "m.png"))
+    assert text.returncode == 0 and "returns to launch at item 6" in text.stdout
+    assert (tmp_path / "m.png").stat().st_size > 10_000
+
+
+def test_plan_says_why_the_vehicle_would_refuse_a_mission(tmp_path):
+    wp = tmp_path / "jump.waypoints"
+    wp.write_text("\n".join(["QGC WPL 110", *MISSION_LINES[:4], "4\t0\t2\t177\t9\t1\t0\t0\t0\t0\t0\t1"]) + "\n")
+    proc = run("flightstack", "plan", str(wp), "--json")
+    assert proc.returncode == 1 and "refuses" in proc.stderr and "target" in json.loads(proc.stdout)["error"]
+    proc = run("flightstack", "plan", str(wp), "--cubic")
+    assert proc.returncode == 2 and "--cubic" in proc.stderr
 
 
 def test_plan_refuses_a_time_too_short_with_the_shortest_feasible_time():
@@ -95,18 +141,21 @@ def test_plan_refuses_a_time_too_short_with_the_shortest_feasible_time():
     assert "too short" in proc.stderr and "shortest feasible time is" in proc.stderr
 
 
-@pytest.mark.parametrize("content, message", [
-    (None, "no such"),
-    (b"\xff\xfe\x00garbage", "UTF-8"),
-    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "two"),
-    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n1\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "same"),
-    (b"not a mission\n", "header"),
+@pytest.mark.parametrize("content, message, extra", [
+    (None, "no such", ()),
+    (b"\xff\xfe\x00garbage", "UTF-8", ()),
+    (b"not a mission\n", "header", ()),
+    (b"not a mission\n", "header", ("--time", "10")),
+    # one trajectory through the waypoints in a time needs two different ones (a mission of one is flown)
+    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "two", ("--time", "10")),
+    (b"QGC WPL 110\n0\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n1\t0\t4\t16\t0\t0\t0\tnan\t0\t0\t1\t1\n", "same",
+     ("--time", "10")),
 ])
-def test_plan_bad_files_get_a_clear_error(tmp_path, content, message):
+def test_plan_bad_files_get_a_clear_error(tmp_path, content, message, extra):
     path = tmp_path / "bad.waypoints"
     if content is not None:
         path.write_bytes(content)
-    proc = run("flightstack", "plan", str(path))
+    proc = run("flightstack", "plan", str(path), *extra)
     assert proc.returncode == 2, proc.stdout
     assert "bad.waypoints" in proc.stderr and message.lower() in proc.stderr.lower(), proc.stderr
     assert "Traceback" not in proc.stderr

@@ -64,9 +64,9 @@ from flightstack.messages import SensorData, State
 from flightstack.mission.commander import Event, Mode, Transition, next_mode
 from flightstack.mission.flight import Reached
 from flightstack.mission.geodesy import enu_to_geodetic
-from flightstack.mission.items import SKIPPED_COMMANDS, MissionItem, MissionRejection
+from flightstack.mission.items import MissionItem, MissionRejection
 from flightstack.mission.protocol import MISSION_MESSAGES, MissionServer, Verdict
-from flightstack.mission.semantics import MissionRefused, PlannedMission, plan_mission
+from flightstack.mission.semantics import DONE_WHEN_CURRENT, MissionRefused, PlannedMission, plan_mission
 from flightstack.vehicle import TickOutput, Vehicle
 
 RESTART_ONLY = {
@@ -75,11 +75,6 @@ RESTART_ONLY = {
     "LOOP_PROGRESS_HZ": "the running loop keeps its rates table: set it in the config file",
 }
 """parameters the running vehicle cannot take: refused with the reason"""
-DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_CHANGE_SPEED}) | SKIPPED_COMMANDS
-"""items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
-legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb; the camera and
-gimbal items are skipped); PX4's MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp)
-returns true for DO_CHANGE_SPEED and for each camera and gimbal item"""
 VERDICT_WAIT_S = 0.3
 """how long an upload's MISSION_ACK waits for the planner [s]: inside the clients' wait for it after the last
 item, before MAVSDK's first timeout even (MAVSDK: 0.5 s a retry, 5 retries, mavlink_mission_transfer_client.cpp;

@@ -219,6 +219,11 @@ class FlightExecutive:
             return self.mission
         return None
 
+    def idle(self, time_usec: int) -> bool:
+        """Nothing is left to fly at the tick answering ``time_usec``: the last piece has ended (a hover at its end,
+        as at a NAV_LOITER_UNLIM, lasts until a command)."""
+        return self.phase is not None and not self._pieces and time_usec + self.period_usec >= self.phase.end_usec
+
     def mission_tables(self, mission: PlannedMission) -> list[ReferenceTable]:
         """The references of ``mission``'s segments: the expensive part of loading it, pure computation (the
         vehicle computes them off its tick, with the plan)."""

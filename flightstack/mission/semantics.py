@@ -87,6 +87,13 @@ END_COMMANDS = {mavlink.MAV_CMD_NAV_LAND: "land", mavlink.MAV_CMD_NAV_RETURN_TO_
 """the items a mission's flight ends at, and how it ends"""
 
 
+DONE_WHEN_CURRENT = frozenset({mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_DO_CHANGE_SPEED}) | SKIPPED_COMMANDS
+"""items reached as soon as they are current: nothing is flown for them (a DO_CHANGE_SPEED is planned into the
+legs; the takeoff is climbed before the mission's START, and in the air there is nothing to climb; the camera and
+gimbal items are skipped); PX4's MissionBlock::is_mission_item_reached (src/modules/navigator/mission_block.cpp)
+returns true for DO_CHANGE_SPEED and for each camera and gimbal item"""
+
+
 class MissionRefused(ValueError):
     """A mission the vehicle will not fly; ``seq`` is the item at fault (None: the whole plan)."""
 

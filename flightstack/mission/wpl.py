@@ -30,7 +30,7 @@ Frames (``MAV_FRAME``; the waypoints of a file must be all local, or all global)
   shifts every point by the same geoid height.
 
 Home and item 0 (QGroundControl's rule, shared with the ground station's reader,
-``ground_station/missions.py``, so that ``flightstack plan``, ``gcs mission upload`` and ``gcs fly``
+``flightstack/mission/files.py``, so that ``flightstack plan``, ``gcs mission upload`` and ``gcs fly``
 treat a file alike):
 
 * QGroundControl loads a QGC WPL 110 file with its first item as the *planned home position*,

@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.gcs import signing_key_from_passphrase
 from flightstack.link.hil import new_link
-from ground_station.missions import read_mission_file
+from flightstack.mission.files import read_mission_file
 from ground_station.telemetry import read_flight_log
 from sitl.processes import free_port, stop_processes
 

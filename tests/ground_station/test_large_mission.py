@@ -35,7 +35,7 @@ def test_a_1000_item_survey_uploaded_in_a_hover_is_planned_off_the_loop(tmp_path
 
 
 def waypoints_file(path, items: list[MissionItem]) -> None:
-    from ground_station.missions import write_mission_file
+    from flightstack.mission.files import write_mission_file
 
     write_mission_file(path, items)
 

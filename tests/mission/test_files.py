@@ -16,10 +16,7 @@ from pymavlink import mavwp
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.telemetry import home_position
-from flightstack.mission.items import INT32_MAX, MissionItem, float_to_xy, items_to_enu
-from flightstack.mission.wpl import load_waypoints
-from ground_station import cli
-from ground_station.missions import (
+from flightstack.mission.files import (
     Mission,
     MissionFileError,
     is_plan_file,
@@ -27,6 +24,9 @@ from ground_station.missions import (
     read_mission_file,
     write_mission_file,
 )
+from flightstack.mission.items import INT32_MAX, MissionItem, float_to_xy, items_to_enu
+from flightstack.mission.wpl import load_waypoints
+from ground_station import cli
 
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
 REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

@@ -1,7 +1,7 @@
 """Mission files <-> :class:`~flightstack.mission.items.MissionItem` lists and a home: QGC WPL 110 and QGC ``.plan``.
 
 Two formats, chosen by the file (:func:`is_plan_file`): a ``.plan`` file is QGroundControl's JSON
-(``ground_station/plan_files.py``), a ``.waypoints`` or ``.txt`` file is QGC WPL 110 (QGC reads those
+(``flightstack/mission/plan_files.py``), a ``.waypoints`` or ``.txt`` file is QGC WPL 110 (QGC reads those
 two extensions as text, ``PlanMasterController::loadFromFile``), and any other file is a plan when it
 holds a JSON object (its first character is ``{``), WPL 110 otherwise. Writing chooses by the
 extension alone: ``.plan`` or WPL 110.
@@ -56,6 +56,7 @@ from pymavlink import mavwp
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.mission.items import INT32_MAX, INT32_MIN, MissionItem, float_to_xy
+from flightstack.mission.plan_files import PlanFormatError, mission_to_plan, not_writable, plan_to_mission
 from flightstack.mission.wpl import (
     COLUMNS,
     HEADER,
@@ -67,7 +68,6 @@ from flightstack.mission.wpl import (
     scan_items,
     wpl_text,
 )
-from ground_station.plan_files import PlanFormatError, mission_to_plan, not_writable, plan_to_mission
 
 __all__ = ["COLUMNS", "HEADER", "Mission", "MissionFileError", "is_plan_file", "read_mission", "read_mission_file",
            "write_mission_file"]

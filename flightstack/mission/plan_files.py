@@ -49,7 +49,7 @@ DO_CHANGE_SPEED items or its own mission speed), ``globalPlanAltitudeMode`` 0 ("
 for a mission from a vehicle). NaN and infinite values are written ``null``, as Qt's JSON writer does.
 
 Errors are :class:`PlanFormatError` (a ``ValueError``) naming the field, as a path into the document
-(``mission.items[2].params[4]``) for reading, by item number for writing; ``ground_station/missions.py``
+(``mission.items[2].params[4]``) for reading, by item number for writing; ``flightstack/mission/files.py``
 adds the file name.
 """
 
