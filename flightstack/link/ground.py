@@ -20,7 +20,7 @@ hands each message to its service, and sends what they answer:
   items are reached as soon as they are current. A START while the vehicle flies the very
   mission a START would fly (a client retrying after a lost COMMAND_ACK) is acknowledged and
   changes nothing. MISSION_START with a first and a last item plans the mission from the one
-  to the other in the tick (as a set-current does) and flies it; out of range, or not
+  to the other (as a set-current does, off the tick) and flies it; out of range, or not
   flyable, it is DENIED with the reason.
 * commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
   COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
@@ -34,7 +34,7 @@ hands each message to its service, and sends what they answer:
   ``gcs_timeout_s``, a flying vehicle does ``gcs_action`` (continue, hold or land), once per loss.
 
 **Planning never runs in a tick** (``link/background.py``). An upload whose items are all in
-and valid is planned, with its references, on a worker thread; its MISSION_ACK waits for the
+and valid is planned, with its references, on the worker (a process of its own); its MISSION_ACK waits for the
 verdict up to ``VERDICT_WAIT_S``: a plan ready by then is answered as before (ACCEPTED, or
 MAV_MISSION_INVALID with the planner's reason, the previous mission kept). A plan that takes
 longer (a long spline) is ACCEPTED at ``VERDICT_WAIT_S``, so that no client times out waiting,
@@ -43,11 +43,16 @@ planning"), and a mission refused that late cannot be started (DENIED with the p
 reason). Meanwhile the vehicle flies on what it was flying. This is PX4's order (its ACK says
 the items are valid, its feasibility check runs after, and a mission that fails it cannot be
 started) for the slow plans only; for the others the ACK still carries the verdict, as a
-client that reads the ACK alone expects. A set-current still plans the mission from its item
-in the tick (a shorter plan of a mission planned once already).
+client that reads the ACK alone expects. A set-current (the message or the command) and a
+MISSION_START with a first and last item plan the mission from that item on the worker too;
+their answer (MISSION_CURRENT, or the COMMAND_ACK) waits for that plan, and what they do is
+done at the tick it is back.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -124,8 +129,12 @@ class GroundLink:
         """the item the loaded plan starts at (MISSION_SET_CURRENT plans the mission on from there)"""
         self._to_seq: int | None = None
         """the item the loaded plan ends at (MISSION_START's last item), None: the mission's end"""
-        self._continuation: tuple[int, PlannedMission] | None = None
-        """a set-current accepted this tick: the item and the plan from it, to give the executive"""
+        self._continuation: tuple[int, tuple[PlannedMission, list]] | None = None
+        """a set-current accepted this tick: the item and the plan from it (with its references), to load"""
+        self._from_plans: dict[_From, Done] = {}
+        """plans of the mission from an item, just back from the worker, while the requests waiting for them run"""
+        self._waiting: dict[_From, list[Callable[[State, int], None]]] = {}
+        """what to do again, at the tick its plan is back, for each plan of the mission from an item on the worker"""
         self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
         self.parameters = ParameterServer(store, allow=self._allow, on_change=self._changed)
         self.rates = store.telemetry_rates().table(self.base_rate_hz)
@@ -156,23 +165,45 @@ class GroundLink:
         self.say(mavlink.MAV_SEVERITY_INFO, f"{parameter.name} = {value:g}")
 
     # --- missions ---------------------------------------------------------------------
-    def _plan(self, first_seq: int, last_seq: int | None = None) -> PlannedMission:
-        """The server's mission from item ``first_seq`` to ``last_seq`` (None: its end), planned now."""
+    def _submit(self, key, items: tuple[MissionItem, ...], first_seq: int = 0, last_seq: int | None = None) -> None:
+        """Plan ``items`` from ``first_seq`` to ``last_seq`` (None: the end), with its references, on the worker."""
         loop = self.store.loop_settings()
-        return plan_mission(self.missions.mission, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
-                            self.executive.settings.mission_speed_m_s, home=self.origin_lla, first_seq=first_seq,
-                            last_seq=last_seq)
+        pipeline = self.vehicle.pipeline
+        self.background.submit(key, _prepare, items, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
+                               self.executive.settings.mission_speed_m_s, self.origin_lla, pipeline.flatness,
+                               pipeline.controller.rate_hz, first_seq, last_seq)
 
     def _check(self, items: tuple[MissionItem, ...]) -> Verdict:
         """A valid upload: planned, with its references, on the worker; the ACK waits (``conclude``)."""
-        loop = self.store.loop_settings()
-        pipeline = self.vehicle.pipeline
-        self.background.submit(items, _prepare, items, self.store.vehicle, loop.planner or WAYPOINT_PLANNER,
-                               self.executive.settings.mission_speed_m_s, self.origin_lla, pipeline.flatness,
-                               pipeline.controller.rate_hz)
+        self._submit(items, items)
         self._planning[items] = self._now_s
         self._upload_link = self._link
         return Verdict.PENDING
+
+    def _plan_from(self, first_seq: int, last_seq: int | None,
+                   again: Callable[[State, int], None]) -> tuple[PlannedMission, list] | None:
+        """The server's mission planned from item ``first_seq`` to ``last_seq`` (None: its end), with its
+        references, if the worker has just brought it back; else None, and the worker plans it: at the tick it is
+        back, ``again(state, time_usec)`` runs (the request that asked, once more). Raises MissionRefused."""
+        key = _From(self.missions.mission, first_seq, last_seq)
+        done = self._from_plans.get(key)
+        if done is None:
+            if key not in self._waiting:
+                self._submit(key, key.items, key.first_seq, key.last_seq)
+            self._waiting.setdefault(key, []).append(again)
+            return None
+        if isinstance(done.error, MissionRefused):
+            raise done.error
+        if done.error is not None:
+            raise MissionRefused(f"the planner failed: {done.error!r}")
+        return done.result
+
+    def _planned_from(self, done: Done, state: State, time_usec: int) -> None:
+        """A plan of the mission from an item is back: the requests that wait for it run again, now answered."""
+        self._from_plans[done.key] = done
+        for again in self._waiting.pop(done.key, []):
+            again(state, time_usec)
+        del self._from_plans[done.key]
 
     def _prepared(self, done: Done, now_s: float) -> None:
         """A plan from the worker: the verdict on an upload waiting for it, or the late one on a mission accepted
@@ -197,10 +228,13 @@ class GroundLink:
                 self._refused[items] = rejection.message
                 self.say(mavlink.MAV_SEVERITY_ERROR, f"{rejection.message}; START is refused")
 
-    def _verdicts(self, now_s: float) -> None:
+    def _verdicts(self, now_s: float, state: State, time_usec: int) -> None:
         """Plans that have finished; and an upload whose plan takes longer than VERDICT_WAIT_S is accepted now."""
         for done in self.background.finished():
-            self._prepared(done, now_s)
+            if isinstance(done.key, _From):
+                self._planned_from(done, state, time_usec)
+            else:
+                self._prepared(done, now_s)
         waiting = self.missions.checking
         if waiting is not None and now_s - self._planning.get(waiting, now_s) > VERDICT_WAIT_S:
             self._send_mission(self.missions.conclude(waiting, None, now_s), self._upload_link)
@@ -216,21 +250,31 @@ class GroundLink:
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "the mission is still being planned; try again"
         return None
 
-    def _check_current(self, seq: int) -> str | None:
+    def _check_current(self, seq: int) -> str | Verdict | None:
         """Whether item ``seq`` may become current: the mission from it on must plan (kept for
-        :meth:`_continue_from`)."""
+        :meth:`_continue_from`); PENDING while the worker plans it (a MISSION_SET_CURRENT is then asked again)."""
         try:
-            self._continuation = (seq, self._plan(seq))
+            ready = self._plan_from(seq, None, lambda state, time_usec: self._set_current_again(seq, state, time_usec))
         except MissionRefused as exc:
             return f"Cannot continue from item {seq}: {exc}"
+        if ready is None:
+            return Verdict.PENDING
+        self._continuation = (seq, ready)
         return None
+
+    def _set_current_again(self, seq: int, state: State, time_usec: int) -> None:
+        """A MISSION_SET_CURRENT whose plan is back: answered now (MISSION_CURRENT, broadcast)."""
+        done, out = self.missions.request_current(seq)
+        self._send(out)
+        if done:
+            self._continue_from(state, time_usec)
 
     def _continue_from(self, state: State, time_usec: int) -> None:
         """A set-current accepted: what START flies is the mission from that item on; in flight, it goes there now
         on the shortest path, skipping the items between (the spec's wording)."""
-        seq, planned = self._continuation
+        seq, (planned, tables) = self._continuation
         self._continuation = None
-        self._load(planned, from_seq=seq)
+        self._load(planned, tables, from_seq=seq)
         if self.executive.mode is Mode.MISSION:
             t = self.executive.command(Event.START, state, time_usec)
             self._report(t)
@@ -307,7 +351,7 @@ class GroundLink:
         Returns the transitions the commands (and the GCS-loss failsafe) made, accepted or refused."""
         self._made: list[Transition] = []
         self._now_s = now_s
-        self._verdicts(now_s)
+        self._verdicts(now_s, state, m.time_usec)
         for link, msg in self.endpoint.poll():
             kind = msg.get_type()
             self._link = link
@@ -374,8 +418,9 @@ class GroundLink:
     def _start_range(self, msg, first: int, last: int | None, link: int, state: State, time_usec: int) -> None:
         """MISSION_START with its items (common.xml: "first_item: the first mission item to run", "last_item: the
         last mission item to run (after this item is run, the mission ends)"; None: to the mission's end): the
-        mission from the one to the other is planned in the tick, as a set-current's, and flown. DENIED with the
-        reason when out of range or not flyable; given again while that very flight goes on, ACCEPTED unchanged."""
+        mission from the one to the other is planned on the worker, as a set-current's, and flown when its plan is
+        back (the ACK waits for it). DENIED with the reason when out of range or not flyable; given again while that
+        very flight goes on, ACCEPTED unchanged."""
         ex, count = self.executive, len(self.missions.mission)
         span = f"items {first}..{last if last is not None else count - 1}"
         if (self._from_seq, self._to_seq) == (first, last) and ex.executing is not None \
@@ -388,9 +433,13 @@ class GroundLink:
             refusal = mavlink.MAV_RESULT_DENIED, f"cannot fly {span}: the mission has {count} items"
         if refusal is None and next_mode(ex.mode, Event.START).accepted:  # else the executive says why not
             try:
-                self._load(self._plan(first, last), from_seq=first, to_seq=last)
+                ready = self._plan_from(first, last, lambda s, t: self._start_range(msg, first, last, link, s, t))
             except MissionRefused as exc:
                 refusal = mavlink.MAV_RESULT_DENIED, f"cannot fly {span}: {exc}"
+            else:
+                if ready is None:
+                    return  # the ACK follows the plan
+                self._load(*ready, from_seq=first, to_seq=last)
         if refusal is not None:
             result, why = refusal
             self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {why}")
@@ -401,8 +450,16 @@ class GroundLink:
     def _set_current_command(self, msg, seq: int, link: int, state: State, time_usec: int) -> None:
         """MAV_CMD_DO_SET_MISSION_CURRENT: what MISSION_SET_CURRENT does, with a COMMAND_ACK; common.xml: "The
         command will ACK with MAV_RESULT_FAILED if the sequence number is out of range (including if there is
-        no mission item)"; FAILED too when the mission from there does not plan. -1: the current item."""
-        done, out = self.missions.request_current(self.missions.current_seq if seq == -1 else seq)
+        no mission item)"; FAILED too when the mission from there does not plan. -1: the current item. The ACK
+        waits for the plan from there (on the worker)."""
+        seq = self.missions.current_seq if seq == -1 else seq
+        if 0 <= seq < len(self.missions.mission):
+            try:
+                if self._plan_from(seq, None, lambda s, t: self._set_current_command(msg, seq, link, s, t)) is None:
+                    return  # the ACK follows the plan
+            except MissionRefused:
+                pass  # request_current says why, with FAILED
+        done, out = self.missions.request_current(seq)
         self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if done else mavlink.MAV_RESULT_FAILED)], link)
         self._send(out)
         if done:
@@ -496,10 +553,21 @@ class GroundLink:
         raise ValueError(f"no encoder for the telemetry stream {stream}")
 
 
-def _prepare(items: tuple[MissionItem, ...], params, planner: str, speed_m_s: float, home, flatness, rate_hz: float):
-    """On the worker: the plan of ``items`` and its references, as the executive's ``mission_tables`` makes them
-    with the vehicle's pipeline (raises MissionRefused)."""
-    planned = plan_mission(items, params, planner, speed_m_s, home=home)
+@dataclass(frozen=True)
+class _From:
+    """The key of a plan of the mission ``items`` from item ``first_seq`` to ``last_seq`` (None: its end) on the
+    worker: a set-current's (to the end) or a MISSION_START's with its items."""
+
+    items: tuple[MissionItem, ...]
+    first_seq: int
+    last_seq: int | None
+
+
+def _prepare(items: tuple[MissionItem, ...], params, planner: str, speed_m_s: float, home, flatness, rate_hz: float,
+             first_seq: int = 0, last_seq: int | None = None):
+    """On the worker: the plan of ``items`` from ``first_seq`` to ``last_seq`` and its references, as the
+    executive's ``mission_tables`` makes them with the vehicle's pipeline (raises MissionRefused)."""
+    planned = plan_mission(items, params, planner, speed_m_s, home=home, first_seq=first_seq, last_seq=last_seq)
     return planned, [ReferenceTable(s.trajectory, flatness, rate_hz) for s in planned.segments]
 
 

@@ -70,7 +70,9 @@ Where the spec leaves it open, decided here:
   gets MAV_MISSION_INVALID_SEQUENCE.
 * MISSION_SET_CURRENT with a seq outside the mission, or one the injected ``check_current``
   refuses (the vehicle cannot fly on from there): a STATUSTEXT warning saying why and
-  MISSION_CURRENT with the unchanged seq (the message has no ACK).
+  MISSION_CURRENT with the unchanged seq (the message has no ACK). ``check_current`` may also
+  answer ``Verdict.PENDING``: nothing is sent, and the vehicle asks again (``request_current``)
+  once it knows.
 * A ``check`` callback refusing a plan the vehicle cannot fly should use MAV_MISSION_INVALID
   with the seq of the first item at fault (or None for the whole plan); a rejection carrying
   MAV_MISSION_ACCEPTED is turned into MAV_MISSION_ERROR.
@@ -98,7 +100,7 @@ class Verdict(Enum):
 MissionCheck = Callable[[tuple[MissionItem, ...]], MissionRejection | Verdict | None]
 """the vehicle's own verdict on a structurally valid mission: None to accept, a rejection to refuse,
 ``Verdict.PENDING`` to give it later"""
-CurrentCheck = Callable[[int], str | None]
+CurrentCheck = Callable[[int], "str | Verdict | None"]
 """the vehicle's own verdict on making an item of the mission current: None to accept, else why not"""
 
 Partner = tuple[int, int]
@@ -367,9 +369,10 @@ class MissionServer:
             return []
         return self._request_again(up, now_s)
 
-    def request_current(self, seq: int) -> tuple[bool, list]:
+    def request_current(self, seq: int) -> tuple[bool | None, list]:
         """A ground station asks for item ``seq`` to be the current one (MISSION_SET_CURRENT, or the vehicle's
-        MAV_CMD_DO_SET_MISSION_CURRENT): (made current, the messages to broadcast).
+        MAV_CMD_DO_SET_MISSION_CURRENT): (made current, the messages to broadcast); (None, []) while
+        ``check_current`` answers ``Verdict.PENDING``.
 
         Made current: [MISSION_CURRENT] (sent "whether or not the mission number changed"). Refused
         (``seq`` not in the mission, or ``check_current`` says why not): a STATUSTEXT warning and
@@ -380,6 +383,8 @@ class MissionServer:
                                          f"Cannot make item {seq} current: mission has {len(self._mission)}.")
         else:
             reason = None if self.check_current is None else self.check_current(seq)
+            if reason is Verdict.PENDING:
+                return None, []
             if reason is None:
                 return True, self.set_current(seq)
             rejection = MissionRejection(mavlink.MAV_MISSION_INVALID, seq, reason)

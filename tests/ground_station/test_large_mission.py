@@ -22,6 +22,7 @@ def survey(rows: int, cols: int, spacing_m: float = 2.0) -> list[MissionItem]:
                         y=float_to_xy(ENU, y), z=3.0) for i, (x, y) in enumerate(points)]
 
 
+@pytest.mark.exclusive  # the largest tick time of the loop
 @pytest.mark.timeout(240)
 def test_a_1000_item_survey_uploaded_in_a_hover_is_planned_off_the_loop(tmp_path):
     """The slowest planner, the spline, takes tens of seconds for it (``python -m benchmarks.planning --missions``):

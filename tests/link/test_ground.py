@@ -102,10 +102,19 @@ class Rig:
         msg = self.endpoint.of("MISSION_CURRENT")[-1]
         return msg.seq, msg.total, msg.mission_state, msg.mission_mode
 
+    def settle(self):
+        """The ticks until what the worker plans is back and answered (a set-current's plan, a MISSION_START's)."""
+        self.ground.background.wait_idle(60)
+        self.tick()
+
     def command(self, cmd, *params):
+        """The COMMAND_ACK's result; an ACK that waits for a plan on the worker comes at the tick it is back."""
         p = list(params) + [0.0] * (7 - len(params))
+        acks = len(self.endpoint.of("COMMAND_ACK"))
         self.endpoint.give(mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p))
         self.tick()
+        if len(self.endpoint.of("COMMAND_ACK")) == acks:
+            self.settle()
         return self.endpoint.of("COMMAND_ACK")[-1].result
 
     def upload(self, items):
@@ -225,6 +234,8 @@ def test_set_current_in_flight_goes_on_to_that_item_skipping_the_ones_between():
             break
     assert reached == [0, 1]
     rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 3))
+    rig.tick()
+    rig.settle()
     for _ in range(250 * 30):
         rig.tick()
         if rig.executive.mode is Mode.HOLD:
@@ -275,6 +286,8 @@ def test_mission_messages_for_another_vehicle_change_nothing_and_set_current_ans
     rig.endpoint.clear()
     rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 3), link=1)
     rig.tick()
+    assert not rig.endpoint.of("MISSION_CURRENT")  # the answer waits for the plan from item 3, off the tick
+    rig.settle()
     assert set(rig.endpoint.links_of("MISSION_CURRENT")) == {None}
     answer = rig.endpoint.of("MISSION_CURRENT")[0]
     assert (answer.seq, answer.total, answer.mission_state, answer.mission_mode) == (
@@ -292,6 +305,7 @@ def test_a_set_current_the_mission_cannot_fly_on_from_is_refused_before_it_is_ma
     rig.endpoint.clear()
     rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 2))  # a LAND with no waypoint before
     rig.tick()
+    rig.settle()
     assert "Cannot continue from item 2" in texts(rig.endpoint) and "NAV_LAND needs a waypoint" in texts(rig.endpoint)
     assert rig.current()[0] == 0 and rig.ground.missions.current_seq == 0 and rig.executive.mission is plan
     assert rig.endpoint.links_of("MISSION_CURRENT") == [None]
@@ -646,3 +660,39 @@ def test_a_survey_with_camera_and_gimbal_items_is_flown_skipping_them_with_one_t
     rig.until(lambda: rig.executive.mode is Mode.HOLD, 40.0, "the end of the survey")
     assert rig.reached() == list(range(10)) and rig.current() == (9, 10, mavlink.MISSION_STATE_COMPLETE, 2)
     assert np.linalg.norm(rig.world.plant.pos - [0.0, 1.5, 2.0]) < 0.05
+
+
+@pytest.mark.timeout(120)
+def test_a_set_current_and_a_start_with_items_plan_off_the_tick_and_answer_when_the_plan_is_back(monkeypatch):
+    """The plan of the mission from an item runs on the worker, as an upload's: the ticks go on meanwhile, the answer
+    (MISSION_CURRENT, the COMMAND_ACK) and the change of course come at the tick it is back."""
+    rig = Rig()
+    flying_square(rig)
+    ex = rig.executive
+    slow = SlowPlanner(monkeypatch)
+    rig.endpoint.clear()
+    flown = ex.flown
+    rig.endpoint.give(mavlink.MAVLink_mission_set_current_message(1, 1, 3))
+    rig.endpoint.give(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0,
+                                                           3, 0, 0, 0, 0, 0, 0))  # the same, as a command
+    rig.tick(50)  # 0.2 s of flight while the plan is held
+    assert {m.seq for m in rig.endpoint.of("MISSION_CURRENT")} <= {2} and not rig.endpoint.of("COMMAND_ACK")
+    assert ex.flown is flown and ex.mode is Mode.MISSION and rig.ground.missions.current_seq == 2
+    slow.release.set()
+    rig.settle()
+    assert [a.result for a in rig.endpoint.of("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED]
+    assert rig.endpoint.of("MISSION_CURRENT")[-1].seq == 3
+    assert ex.flown is not flown and ex.flown.start.seq == 3  # one plan served both requests
+    rig.until(lambda: ex.mode is Mode.HOLD, 30.0, "the end of the mission")
+    assert rig.reached() == [3]  # item 2 skipped
+
+    slow.release.clear()
+    rig.endpoint.clear()
+    rig.endpoint.give(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_MISSION_START, 0,
+                                                           1, 2, 0, 0, 0, 0, 0))
+    rig.tick(50)
+    assert not rig.endpoint.of("COMMAND_ACK") and ex.mode is Mode.HOLD
+    slow.release.set()
+    rig.settle()
+    assert [a.result for a in rig.endpoint.of("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED]
+    assert ex.mode is Mode.MISSION and ex.flown.start.seq == 1

@@ -127,7 +127,8 @@ def test_the_two_processes_fly_a_mission_to_the_end_and_match_the_in_process_loo
     assert np.abs(truth[:n, 1:4] - batch.pos_m[:n]).max() < 1e-9
 
 
-@pytest.mark.parametrize("killed, mode", [("sitl", "lockstep"), ("vehicle", "lockstep"), ("vehicle", "realtime")])
+@pytest.mark.parametrize("killed, mode", [("sitl", "lockstep"), ("vehicle", "lockstep"),
+                                          pytest.param("vehicle", "realtime", marks=pytest.mark.exclusive)])
 def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, killed, mode):
     """The vehicle's sensor-loss failsafe; the sitl reporting the silent vehicle and stopping (lockstep) or
     holding the last command to the end of its duration (real time)."""
@@ -206,6 +207,7 @@ def test_late_duplicate_and_missing_answers_are_handled_as_documented(misbehave)
         assert any("no actuator answer" in e for e in stats.events)
 
 
+@pytest.mark.exclusive
 @pytest.mark.parametrize("vehicle_clock", ["sensors", "own"])
 def test_in_real_time_the_mission_takes_its_own_duration_and_the_timing_is_reported(tmp_path, hop, vehicle_clock):
     """The sitl on the wall clock; the vehicle answering each sample as it comes, or ticking on its own clock."""
