@@ -21,8 +21,8 @@ from typing import Self
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.link.commands import CUSTOM_MODES
 from flightstack.link.gcs import parse_link
+from flightstack.link.modes import vehicle_mode
 from ground_station.link_io import VehicleClient
 from ground_station.mission_client import mavlink2_connection
 from ground_station.telemetry import TlogWriter
@@ -119,8 +119,8 @@ class Session:
         hb = self.conn.messages.get("HEARTBEAT")
         if hb is None or hb.get_srcSystem() != self.target_system or hb.type == mavlink.MAV_TYPE_GCS:
             return None
-        mode = CUSTOM_MODES.get(hb.custom_mode)
-        return mode.value if mode is not None else str(hb.custom_mode)
+        mode = vehicle_mode(hb.base_mode, hb.custom_mode)
+        return mode.value if mode is not None else f"0x{hb.custom_mode:08x}"
 
     def pump(self, seconds: float) -> None:
         """Receive (and log) whatever arrives for ``seconds``."""

@@ -11,9 +11,10 @@ What the vehicle accepts:
 | DO_SET_MISSION_CURRENT (224) | p1 item (-1: the current), p2 reset 0 or 1 | as MISSION_SET_CURRENT (``ground.py``) |
 | NAV_LAND (21) | | LAND where it is |
 | NAV_RETURN_TO_LAUNCH (20) | | RTL |
-| DO_SET_MODE (176) | p1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 in ``CUSTOM_MODES`` | HOLD, START, LAND or RTL |
-| REQUEST_MESSAGE (512) | p1 message id: AUTOPILOT_VERSION or HOME_POSITION | sends it |
+| DO_SET_MODE (176) | p1 base mode with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, p2 PX4 main mode, p3 PX4 sub mode (``modes.py``) | TAKEOFF, HOLD, START, RTL or LAND |
+| REQUEST_MESSAGE (512) | p1 message id: AUTOPILOT_VERSION, HOME_POSITION or PROTOCOL_VERSION | sends it |
 | REQUEST_AUTOPILOT_CAPABILITIES (520) | | sends AUTOPILOT_VERSION |
+| REQUEST_PROTOCOL_VERSION (519) | | sends PROTOCOL_VERSION |
 
 Anything else is MAV_RESULT_UNSUPPORTED; a command the vehicle cannot do now (the mode
 table refuses it, the pre-arm check fails) is MAV_RESULT_DENIED with a STATUSTEXT saying
@@ -24,23 +25,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from types import MappingProxyType
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.mission.commander import Event, Mode
+from flightstack.link import modes
+from flightstack.link.telemetry import PROTOCOL_VERSION_ID
+from flightstack.mission.commander import Event
 
 FORCE_DISARM = 21196
 """COMPONENT_ARM_DISARM p2 that forces a disarm (refused here in flight: the vehicle would fall)"""
 
-CUSTOM_MODES = MappingProxyType({
-    0: Mode.DISARMED, 1: Mode.ARMED, 2: Mode.TAKEOFF, 3: Mode.HOLD, 4: Mode.MISSION, 5: Mode.LAND, 6: Mode.RTL,
-})
-"""HEARTBEAT custom_mode -> the vehicle's mode (also DO_SET_MODE p2)"""
-MODE_NUMBERS = MappingProxyType({mode: number for number, mode in CUSTOM_MODES.items()})
-SETTABLE_MODES = MappingProxyType({Mode.HOLD: Event.HOLD, Mode.MISSION: Event.START, Mode.LAND: Event.LAND,
-                                   Mode.RTL: Event.RTL})
-"""the modes DO_SET_MODE can ask for, and the event each is"""
+REQUESTABLE = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION, PROTOCOL_VERSION_ID)
+"""the messages REQUEST_MESSAGE may ask for"""
 
 
 @dataclass(frozen=True)
@@ -107,21 +103,23 @@ def decode_command(msg) -> CommandRequest:
         return CommandRequest(cmd, Event.LAND)
     if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return CommandRequest(cmd, Event.RTL)
-    if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-        if not int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return CommandRequest(cmd, refusal="set mode needs a custom mode (base mode flag CUSTOM_MODE_ENABLED)")
-        mode = CUSTOM_MODES.get(int(p[1]))
-        if mode not in SETTABLE_MODES:
-            settable = ", ".join(f"{MODE_NUMBERS[m]} {m.value}" for m in SETTABLE_MODES)
-            return CommandRequest(cmd, refusal=f"custom mode {p[1]:g} cannot be set; settable: {settable}")
-        return CommandRequest(cmd, SETTABLE_MODES[mode])
+    if cmd == mavlink.MAV_CMD_DO_SET_MODE:  # MAVSDK's set_flight_mode: PX4's main and sub mode in p2 and p3
+        for number, value in ((1, p[0]), (2, p[1]), (3, p[2])):
+            if not (math.isfinite(value) and value == int(value) and value >= 0):
+                return CommandRequest(cmd, refusal=f"set mode: param{number} must be a whole number, got {value:g}")
+        wanted = modes.requested(int(p[0]), int(p[1]), int(p[2]))
+        if isinstance(wanted, str):
+            return CommandRequest(cmd, refusal=wanted)
+        return CommandRequest(cmd, wanted)
     if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-        wanted = int(p[0])
-        if wanted not in (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+        wanted = int(p[0]) if math.isfinite(p[0]) else -1
+        if wanted not in REQUESTABLE:
             return CommandRequest(cmd, unsupported=True)
         return CommandRequest(cmd, message_id=wanted)
     if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
         return CommandRequest(cmd, message_id=mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    if cmd == mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION:  # QGC asks this way (Vehicle.cc), the spec's older form
+        return CommandRequest(cmd, message_id=PROTOCOL_VERSION_ID)
     return CommandRequest(cmd, unsupported=True)
 
 

@@ -61,9 +61,10 @@ from flightstack import __version__
 from flightstack.config import WAYPOINT_PLANNER
 from flightstack.control.pipeline import ReferenceTable
 from flightstack.control.registry import make_controller
+from flightstack.link import modes
 from flightstack.link import telemetry as tm
 from flightstack.link.background import BackgroundWork, Done
-from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
+from flightstack.link.commands import autopilot_version, command_ack, decode_command
 from flightstack.link.parameters import Parameter, ParameterServer, ParameterStore, disarmed_only
 from flightstack.messages import SensorData, State
 from flightstack.mission.commander import Event, Mode, Transition, next_mode
@@ -363,6 +364,8 @@ class GroundLink:
                 self._send(self.parameters.handle(msg), link)
             elif kind in ("COMMAND_LONG", "COMMAND_INT") and msg.target_system in (0, 1):
                 self._command(msg, link, state, m.time_usec)
+            elif kind == "SET_MODE" and msg.target_system in (0, 1):
+                self._set_mode(msg, state, m.time_usec)
         self._send(self.missions.poll(now_s))
         if self.missions.version != self._mission_version:
             self._mission_changed()
@@ -384,11 +387,8 @@ class GroundLink:
         if req.mission_range is not None:
             self._start_range(msg, *req.mission_range, link, state, time_usec)
             return
-        if req.event is Event.START and self.executive.executing is not None \
-                and self.executive.executing is self.executive.mission:
-            # a repeated START (its ACK was lost): PX4's Commander accepts a switch to the mode it is in, no change
+        if req.event is Event.START and self._repeated_start():
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
-            self.say(mavlink.MAV_SEVERITY_INFO, "start mission: the mission is being flown already")
             return
         if req.event is Event.START and (refusal := self._not_startable()) is not None:
             result, why = refusal
@@ -406,6 +406,31 @@ class GroundLink:
         altitude = None if req.altitude_m is None or self.executive.home is None else \
             self.executive.home[2] + req.altitude_m
         self._act(msg, req.event, link, state, time_usec, altitude)
+
+    def _set_mode(self, msg, state: State, time_usec: int) -> None:
+        """SET_MODE (QGroundControl's PX4 plugin changes modes with it): PX4's custom_mode layout (``modes.py``).
+        The message has no answer: the next HEARTBEAT carries the mode; a refusal says why in a STATUSTEXT."""
+        wanted = modes.requested(msg.base_mode, *modes.split(msg.custom_mode))
+        if isinstance(wanted, str):
+            self.say(mavlink.MAV_SEVERITY_WARNING, wanted)
+            return
+        if wanted is Event.START and self._repeated_start():
+            return
+        if wanted is Event.START and (refusal := self._not_startable()) is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {refusal[1]}")
+            return
+        t = self.executive.command(wanted, state, time_usec)
+        self._report(t)
+        self._made.append(t)
+
+    def _repeated_start(self) -> bool:
+        """A START while the vehicle flies the very mission a START would fly (a client retrying after a lost
+        answer): PX4's Commander accepts a switch to the mode it is in and changes nothing."""
+        ex = self.executive
+        if ex.executing is not None and ex.executing is ex.mission:
+            self.say(mavlink.MAV_SEVERITY_INFO, "start mission: the mission is being flown already")
+            return True
+        return False
 
     def _act(self, msg, event: Event, link: int, state: State, time_usec: int, altitude_m: float | None = None) -> None:
         """The executive does what the command asks; COMMAND_ACK ACCEPTED or DENIED (the STATUSTEXT says why)."""
@@ -468,6 +493,8 @@ class GroundLink:
     def _requested(self, message_id: int):
         if message_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return autopilot_version(_version_tuple())
+        if message_id == tm.PROTOCOL_VERSION_ID:
+            return tm.protocol_version()
         return self._home_message()
 
     def _home_message(self):
@@ -528,7 +555,7 @@ class GroundLink:
         if stream == "HEARTBEAT":
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if out.armed else 0)
             status = mavlink.MAV_STATE_ACTIVE if out.mode.airborne else mavlink.MAV_STATE_STANDBY
-            return [tm.heartbeat(base, MODE_NUMBERS[out.mode], status)]
+            return [tm.heartbeat(base, modes.custom_mode(out.mode), status)]
         if stream == "SYS_STATUS":
             return [tm.sys_status(motors_enabled=out.armed)]
         if stream == "EXTENDED_SYS_STATE":

@@ -23,8 +23,10 @@ the vehicle's loop.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from types import MappingProxyType
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -321,14 +323,17 @@ def home_position(home_lla: Sequence[float], home_enu_m: Sequence[float] = (0.0,
 
 
 def heartbeat(base_mode: int, custom_mode: int, system_status: int) -> mavlink.MAVLink_heartbeat_message:
-    """HEARTBEAT: MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, the given MAV_MODE_FLAG bits, custom mode and MAV_STATE.
+    """HEARTBEAT: MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, the given MAV_MODE_FLAG bits, custom mode and MAV_STATE.
 
-    ``mavlink_version`` is 3, the value the protocol fixes for the field.
+    The autopilot is PX4's because the modes are announced in PX4's layout (``link/modes.py``):
+    it is how clients choose how to read custom_mode (QGroundControl picks its firmware plugin by
+    it, and only a plugin that knows the layout offers modes). ``mavlink_version`` is 3, the value
+    the protocol fixes for the field.
     """
     if isinstance(system_status, bool) or system_status not in range(mavlink.MAV_STATE_ENUM_END):
         raise ValueError(f"system_status must be a MAV_STATE (0..{mavlink.MAV_STATE_ENUM_END - 1}), "
                          f"got {system_status!r}")
-    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
                                              _uint(base_mode, 8, "base_mode"), _uint(custom_mode, 32, "custom_mode"),
                                              int(system_status), 3)
 
@@ -414,3 +419,51 @@ class TelemetryRates:
 
 def _stream_name(field_name: str) -> str:
     return field_name.removesuffix("_hz").upper()
+
+
+PROTOCOL_VERSION_ID = 300
+"""PROTOCOL_VERSION's message id (minimal.xml)"""
+
+
+class ProtocolVersionMessage(mavlink.MAVLink_message):
+    """PROTOCOL_VERSION (300): "Version and capability of protocol version. This message can be requested with
+    MAV_CMD_REQUEST_MESSAGE and is used as part of the handshaking to establish which MAVLink version should be
+    used on the network. Every node should respond to a request for PROTOCOL_VERSION to enable the handshaking."
+    (minimal.xml). pymavlink's generated dialects here lack it, so it is laid out as the generator lays out a
+    message: fields in wire order (uint16 version, min_version, max_version; uint8[8] spec_version_hash,
+    library_version_hash), CRC_EXTRA from its definition (``tests/link/test_telemetry.py`` recomputes it with
+    pymavlink's own generator)."""
+
+    id = PROTOCOL_VERSION_ID
+    msgname = "PROTOCOL_VERSION"
+    fieldnames = ("version", "min_version", "max_version", "spec_version_hash", "library_version_hash")
+    ordered_fieldnames = fieldnames
+    fieldtypes = ("uint16_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t")
+    fielddisplays_by_name = fieldenums_by_name = fieldunits_by_name = MappingProxyType({})
+    native_format = bytearray(b"<HHHBB")
+    orders = (0, 1, 2, 3, 4)
+    lengths = (1, 1, 1, 8, 8)
+    array_lengths = (0, 0, 0, 8, 8)
+    crc_extra = 217
+    unpacker = struct.Struct("<HHH8B8B")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, version: int, min_version: int, max_version: int, spec_version_hash, library_version_hash):
+        mavlink.MAVLink_message.__init__(self, self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self._instance_field, self._instance_offset = self.instance_field, self.instance_offset
+        self.version, self.min_version, self.max_version = version, min_version, max_version
+        self.spec_version_hash, self.library_version_hash = list(spec_version_hash), list(library_version_hash)
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        payload = self.unpacker.pack(self.version, self.min_version, self.max_version, *self.spec_version_hash,
+                                     *self.library_version_hash)
+        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+
+def protocol_version() -> ProtocolVersionMessage:
+    """PROTOCOL_VERSION: MAVLink 2 (version 200, as PX4 answers; QGroundControl checks for 200 or more), MAVLink 1
+    and 2 understood; the hashes are zero (the vehicle is built on pymavlink's dialect, not a git tree of the
+    definitions)."""
+    return ProtocolVersionMessage(200, 100, 200, [0] * 8, [0] * 8)

@@ -5,9 +5,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from flightstack.link.commands import MODE_NUMBERS, autopilot_version, command_ack, decode_command
+from flightstack.link.commands import autopilot_version, command_ack, decode_command
 from flightstack.link.hil import new_link
-from flightstack.mission.commander import Event, Mode
+from flightstack.mission.commander import Event
 
 
 def long(command, *params):
@@ -23,8 +23,10 @@ def long(command, *params):
     (mavlink.MAV_CMD_MISSION_START, (0.0, 0.0), Event.START),
     (mavlink.MAV_CMD_NAV_LAND, (), Event.LAND),
     (mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, (), Event.RTL),
-    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.HOLD]), Event.HOLD),
-    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.MISSION]), Event.START),
+    # MAVSDK's set_flight_mode for PX4: p1 base mode, p2 main mode AUTO (4), p3 sub mode LOITER (3), MISSION (4)
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3), Event.HOLD),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4), Event.START),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 5), Event.RTL),
 ])
 def test_each_command_asks_for_its_event(command, params, event):
     req = decode_command(long(command, *params))
@@ -48,8 +50,10 @@ def test_command_int_takes_its_altitude_from_z():
     (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0.5,), "must be 1 or 0"),
     (mavlink.MAV_CMD_MISSION_START, (3.0, 1.0), "comes before the first"),
     (mavlink.MAV_CMD_MISSION_START, (1.5,), "param1 must be an item number"),
-    (mavlink.MAV_CMD_DO_SET_MODE, (0.0, 3.0), "custom mode"),
-    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1.0), "cannot be set"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (0.0, 4.0, 3.0), "custom mode"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6.0), "OFFBOARD is not supported"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, 1.0), "AUTO_READY is not"),
+    (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4.0, math.nan), "param3 must be"),
     (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (-2.0,), "item number or -1"),
     (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (1.5,), "item number or -1"),
     (mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (math.nan,), "item number or -1"),

@@ -13,9 +13,9 @@ from flightstack.control.registry import make_controller
 from flightstack.estimation.direct import state_from_measurement
 from flightstack.estimation.noise import SensorNoise
 from flightstack.link.background import BackgroundWork
-from flightstack.link.commands import MODE_NUMBERS
 from flightstack.link.ground import GroundLink
 from flightstack.link.hil import new_link
+from flightstack.link.modes import custom_mode
 from flightstack.link.parameters import ParameterStore
 from flightstack.mission.commander import Mode
 from flightstack.mission.flight import FlightExecutive
@@ -187,13 +187,13 @@ def test_telemetry_streams_at_their_rates_and_the_heartbeat_carries_the_mode():
                                                     "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW")}
     assert counts == {"HEARTBEAT": 1, "ATTITUDE": 50, "LOCAL_POSITION_NED": 50, "GLOBAL_POSITION_INT": 10,
                       "SERVO_OUTPUT_RAW": 10}
-    assert rig.endpoint.of("HEARTBEAT")[-1].custom_mode == MODE_NUMBERS[Mode.DISARMED]
+    assert rig.endpoint.of("HEARTBEAT")[-1].custom_mode == custom_mode(Mode.DISARMED)
     assert not rig.endpoint.of("POSITION_TARGET_LOCAL_NED")  # no reference on the ground
     rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     rig.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 1.0)
     rig.tick(250)
     hb = rig.endpoint.of("HEARTBEAT")[-1]
-    assert hb.custom_mode == MODE_NUMBERS[Mode.TAKEOFF] and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.custom_mode == custom_mode(Mode.TAKEOFF) and hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     target = rig.endpoint.of("POSITION_TARGET_LOCAL_NED")[-1]
     assert target.z < -0.05  # climbing: NED z below zero
 
@@ -380,7 +380,7 @@ def test_a_repeated_mission_start_is_accepted_and_does_not_restart_the_mission()
     rig.until(lambda: 1 in rig.reached(), 40.0, "item 1 reached")
     ex = rig.executive
     flown, phase, events = ex.flown, ex.phase, len(rig.events)
-    mission_mode = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[Mode.MISSION])
+    mission_mode = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)  # PX4's AUTO_MISSION, as MAVSDK sends it
     for cmd, params in ((mavlink.MAV_CMD_MISSION_START, ()), (mavlink.MAV_CMD_DO_SET_MODE, mission_mode)):
         assert rig.command(cmd, *params) == mavlink.MAV_RESULT_ACCEPTED
         assert ex.mode is Mode.MISSION and ex.flown is flown and ex.phase is phase
@@ -696,3 +696,42 @@ def test_a_set_current_and_a_start_with_items_plan_off_the_tick_and_answer_when_
     rig.settle()
     assert [a.result for a in rig.endpoint.of("COMMAND_ACK")] == [mavlink.MAV_RESULT_ACCEPTED]
     assert ex.mode is Mode.MISSION and ex.flown.start.seq == 1
+
+
+@pytest.mark.timeout(120)
+def test_clients_change_modes_px4s_way_and_the_heartbeat_says_so():
+    """MAVSDK's DO_SET_MODE (p2 main, p3 sub) and QGC's SET_MODE message (custom_mode = main << 16 | sub << 24, no
+    ACK), PX4's AUTO sub modes; a mode the vehicle does not fly is refused by name and changes nothing."""
+    rig = Rig()
+    flying_square(rig)
+    ex = rig.executive
+    rig.endpoint.clear()
+    loiter = 4 << 16 | 3 << 24
+    rig.endpoint.give(mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, loiter))
+    rig.tick(round(1.1 / 0.004))  # the heartbeat's period
+    assert ex.mode is Mode.HOLD and not rig.endpoint.of("COMMAND_ACK")  # SET_MODE has no answer
+    assert rig.endpoint.of("HEARTBEAT")[-1].custom_mode == loiter
+    for main, sub in ((6, 0), (3, 0)):  # OFFBOARD, POSCTL
+        rig.endpoint.give(mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                           main << 16 | sub << 24))
+        rig.tick()
+    assert ex.mode is Mode.HOLD
+    assert "mode OFFBOARD is not supported" in texts(rig.endpoint) and "mode POSCTL is not" in texts(rig.endpoint)
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 5) \
+        == mavlink.MAV_RESULT_ACCEPTED  # MAVSDK's return_to_launch on PX4: AUTO_RTL
+    assert ex.mode is Mode.RTL
+    assert rig.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6) \
+        == mavlink.MAV_RESULT_DENIED and ex.mode is Mode.RTL
+    rig.tick(round(1.1 / 0.004))
+    assert rig.endpoint.of("HEARTBEAT")[-1].custom_mode == 4 << 16 | 5 << 24
+
+
+def test_protocol_version_is_answered_as_qgc_asks_for_it():
+    """QGC's Vehicle.cc asks with MAV_CMD_REQUEST_PROTOCOL_VERSION, else falls back to MAVLink 1; REQUEST_MESSAGE
+    (300) is the spec's newer form."""
+    rig = Rig()
+    for params in ((mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION, 1), (mavlink.MAV_CMD_REQUEST_MESSAGE, 300)):
+        rig.endpoint.clear()
+        assert rig.command(*params) == mavlink.MAV_RESULT_ACCEPTED
+        (answer,) = rig.endpoint.of("PROTOCOL_VERSION")
+        assert (answer.version, answer.min_version, answer.max_version) == (200, 100, 200)

@@ -275,7 +275,7 @@ def test_home_position():
 def test_heartbeat():
     base = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     msg = roundtrip(tm.heartbeat(base, 4, mavlink.MAV_STATE_ACTIVE))
-    assert (msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status) == (2, 0, 129, 4, 4)
+    assert (msg.type, msg.autopilot, msg.base_mode, msg.custom_mode, msg.system_status) == (2, 12, 129, 4, 4)  # PX4
     assert msg.mavlink_version == 3
     with pytest.raises(ValueError, match="MAV_STATE"):
         tm.heartbeat(0, 0, 9)
@@ -417,3 +417,30 @@ def test_bad_rates_are_refused():
     with pytest.raises(ValueError, match="unknown telemetry stream"):
         tm.TelemetryRates().rate_hz("GPS_RAW_INT")
     assert tm.TelemetryRates(attitude_hz=250.0 / 3.0).table(250).periods["ATTITUDE"] == 3  # within rounding
+
+
+def test_protocol_version_is_laid_out_as_the_generator_lays_out_its_definition(tmp_path):
+    """minimal.xml's PROTOCOL_VERSION, through pymavlink's own generator: the same CRC_EXTRA and wire bytes."""
+    from pymavlink.generator import mavgen, mavparse
+
+    xml = tmp_path / "pv.xml"
+    xml.write_text("""<?xml version="1.0"?><mavlink><version>3</version><messages>
+<message id="300" name="PROTOCOL_VERSION"><description>v</description>
+<field type="uint16_t" name="version">v</field><field type="uint16_t" name="min_version">v</field>
+<field type="uint16_t" name="max_version">v</field><field type="uint8_t[8]" name="spec_version_hash">v</field>
+<field type="uint8_t[8]" name="library_version_hash">v</field></message></messages></mavlink>""")
+    (definition,) = mavparse.MAVXML(str(xml), mavparse.PROTOCOL_2_0).message
+    assert definition.crc_extra == tm.ProtocolVersionMessage.crc_extra
+    out = tmp_path / "pv_dialect.py"
+    opts = mavgen.Opts(str(out), wire_protocol=mavparse.PROTOCOL_2_0, language="Python3", validate=False)
+    assert mavgen.mavgen(opts, [str(xml)])
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("pv_dialect", out)
+    dialect = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(dialect)
+    sent = tm.protocol_version()
+    frame = sent.pack(mavlink.MAVLink(None, 1, 1))
+    (got,) = dialect.MAVLink(None, 255, 190).parse_buffer(frame)
+    assert (got.get_msgId(), got.version, got.min_version, got.max_version) == (300, 200, 100, 200)
+    assert list(got.spec_version_hash) == [0] * 8 and list(got.library_version_hash) == [0] * 8
