@@ -5,8 +5,9 @@
 messages it builds are MAVLink 2 ones (``ground_station.mission_client.mavlink2_connection``
 opens a fitting connection). Only messages from the target system and component count.
 
-Protocol (https://mavlink.io/en/services/parameter.html), values by C cast (the vehicle's
-MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST; integer types travel as the float of the int):
+Protocol (https://mavlink.io/en/services/parameter.html), values bytewise (the vehicle's
+MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, PX4's: an integer's bytes travel in the float
+field, ``flightstack.link.parameter_table.int_to_wire``):
 
 * :meth:`ParamClient.list`: PARAM_REQUEST_LIST, then every PARAM_VALUE is collected by its
   ``param_index``. When ``timeout_s`` passes without a new one, each missing index is requested
@@ -16,8 +17,8 @@ MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST; integer types travel as the float o
 * :meth:`ParamClient.get`: PARAM_REQUEST_READ by name (``param_index`` -1), re-sent after each
   ``timeout_s`` without the PARAM_VALUE, up to ``retries`` times.
 * :meth:`ParamClient.set`: PARAM_SET, re-sent likewise until a PARAM_VALUE of that name
-  arrives; it carries the value now in effect. If that is not the value asked for (compared
-  as float32, the wire's precision) the vehicle refused it: :class:`ParamError` (REFUSED) with
+  arrives; it carries the value now in effect. If that is not the value asked for (decoded,
+  a REAL32 as its float32: the wire's precision) the vehicle refused it: :class:`ParamError` (REFUSED) with
   the vehicle's STATUSTEXT (waiting up to ``TEXT_GRACE_S`` for it if the PARAM_VALUE came
   first).
 
@@ -32,12 +33,11 @@ shortest decimal that rounds to its float32 (0.1, not 0.10000000149).
 from __future__ import annotations
 
 import enum
-import math
 import re
+import struct
 import time
 from collections.abc import Callable
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.parameter_table import PARAM_ID_CHARS, float32_value
@@ -84,13 +84,29 @@ class ParamError(Exception):
         """the vehicle's STATUSTEXT about it, None if none arrived"""
 
 
+_INT_FORMATS = {mavlink.MAV_PARAM_TYPE_UINT8: "<B", mavlink.MAV_PARAM_TYPE_INT8: "<b",
+                mavlink.MAV_PARAM_TYPE_UINT16: "<H", mavlink.MAV_PARAM_TYPE_INT16: "<h",
+                mavlink.MAV_PARAM_TYPE_UINT32: "<I", mavlink.MAV_PARAM_TYPE_INT32: "<i"}
+"""how an integer type's value sits in the first bytes of the float field (bytewise encoding)"""
+
+
 def decode_value(param_value: float, param_type: int) -> int | float:
-    """The value a C-cast ``param_value`` carries: an int for the integer types, a float for REAL32/REAL64
-    (the shortest decimal of the float32)."""
-    x = float(param_value)
-    if param_type in _REAL_TYPES or not math.isfinite(x) or x != math.floor(x):
-        return float32_value(x)
-    return int(x)
+    """The value a bytewise ``param_value`` carries: the integer of its first bytes for the integer types, the
+    float for REAL32/REAL64 (the shortest decimal of the float32)."""
+    if param_type in _REAL_TYPES or param_type not in _INT_FORMATS:
+        return float32_value(float(param_value))
+    fmt = _INT_FORMATS[param_type]
+    return struct.unpack(fmt, struct.pack("<f", float(param_value))[:struct.calcsize(fmt)])[0]
+
+
+def encode_value(value: float, param_type: int) -> float:
+    """``param_value`` of ``value`` bytewise (an integer type's bytes in the float field, zero-padded)."""
+    if param_type in _REAL_TYPES or param_type not in _INT_FORMATS:
+        return float(value)
+    if float(value) != int(value):
+        raise ValueError(f"{value} is not a whole number, and the parameter is an integer")
+    packed = struct.pack(_INT_FORMATS[param_type], int(value)).ljust(4, b"\0")
+    return struct.unpack("<f", packed)[0]
 
 
 class ParamClient(VehicleClient):
@@ -167,12 +183,15 @@ class ParamClient(VehicleClient):
             if name not in self.types:
                 self.get(name)
             param_type = self.types[name]
-        wire = float(value)
+        try:
+            wire = encode_value(value, param_type)
+        except (ValueError, struct.error) as exc:
+            raise ParamError(ParamFailure.REFUSED, f"{name}: {exc}", name=name, requested=value) from None
         request = mavlink.MAVLink_param_set_message(self.target_system, self.target_component, name.encode("ascii"),
                                                     wire, param_type)
         msg = self._await_value(name, request, "set")
         in_effect = decode_value(msg.param_value, msg.param_type)
-        if np.float32(msg.param_value) == np.float32(wire):
+        if in_effect == decode_value(wire, param_type):
             return in_effect
         text = self._text_about(name) or self._wait_text(name)
         message = f"Vehicle {self._who} kept {name} at {in_effect} (asked for {value})"

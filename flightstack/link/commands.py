@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link import modes
+from flightstack.link.parameter_table import PARAM_CAPABILITIES
 from flightstack.link.telemetry import PROTOCOL_VERSION_ID
 from flightstack.mission.commander import Event
 
@@ -130,8 +131,8 @@ def command_ack(msg, result: int):
 
 
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
-"""AUTOPILOT_VERSION capabilities: MISSION_INT, COMMAND_INT, C-cast parameters, MAVLink 2"""
+                | PARAM_CAPABILITIES | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+"""AUTOPILOT_VERSION capabilities: MISSION_INT, COMMAND_INT, bytewise parameters (as PX4), MAVLink 2"""
 
 
 def autopilot_version(version: tuple[int, int, int]):

@@ -24,7 +24,8 @@ hands each message to its service, and sends what they answer:
   flyable, it is DENIED with the reason.
 * commands: ``link/commands.py`` decodes, the executive (``mission/flight.py``) acts, and
   COMMAND_ACK answers (DENIED with a STATUSTEXT saying why when it refuses);
-* parameters: ``link/parameters.py``; a change takes effect at once (flight settings,
+* parameters: ``link/parameters.py``, answered on every link (the devguide's broadcast, so that every
+  ground station sees a change); a change takes effect at once (flight settings,
   telemetry rates, failsafe; the controller is rebuilt for its weights or a new choice,
   which only a disarmed vehicle allows); LOOP_RATE_HZ is the simulator's too and is refused;
 * telemetry: the streams of ``TelemetryRates`` on the loop's rates table (one base tick),
@@ -361,7 +362,8 @@ class GroundLink:
                 if self._continuation is not None:  # a set-current addressed to us and accepted
                     self._continue_from(state, m.time_usec)
             elif kind.startswith("PARAM_"):
-                self._send(self.parameters.handle(msg), link)
+                # devguide, parameter protocol: the recipient "broadcast[s]" PARAM_VALUE for a list, a read and a set
+                self._send(self.parameters.handle(msg))
             elif kind in ("COMMAND_LONG", "COMMAND_INT") and msg.target_system in (0, 1):
                 self._command(msg, link, state, m.time_usec)
             elif kind == "SET_MODE" and msg.target_system in (0, 1):

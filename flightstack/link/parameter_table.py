@@ -14,9 +14,16 @@ their value is the index in ``choices`` (``LOOP_CONTROLLER`` 1 is ``lqg``); the 
 for REAL32); ``Parameter.to_field`` gives the dataclass field's value (a name, a bool, ``None``
 for an "off" 0) and ``from_field`` the reverse.
 
-**Encoding: C cast.** ``param_value`` is a float on the wire: an INT32 travels as the float of
-the int (exact up to 2^24, far beyond every value here), a REAL32 as itself. The vehicle should
-report ``PARAM_CAPABILITIES`` (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST) in AUTOPILOT_VERSION.
+**Encoding: bytewise, as PX4.** ``param_value`` is a float32 field on the wire: an INT32 travels
+as its four bytes (``int_to_wire``: the int32's bytes read as a float32, so 1 is the denormal
+1.4e-45), a REAL32 as itself. This is MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+(``PARAM_CAPABILITIES``, in AUTOPILOT_VERSION), PX4's encoding, which QGroundControl and MAVSDK
+apply to every autopilot but ArduPilot (whatever the capability bits say): with the C cast
+(the int as a float), which this vehicle used before, they read 1 as 1065353216. An int whose
+bytes are a signalling NaN's (magnitudes from 2^22 on) could be altered by a float conversion on
+the way and is refused (``encode``); every value here is far smaller. A client that sends an
+INT32 C-cast (MAVProxy, for ArduPilot) is understood all the same: a whole float of magnitude 1
+or more is never a small int's bytes (``decode``).
 A REAL32 received is read as the shortest decimal that rounds to that float32 (0.1 set from a
 ground station is 0.1 here, as the same value from the configuration file is).
 
@@ -164,6 +171,7 @@ import dataclasses
 import inspect
 import math
 import re
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -182,10 +190,20 @@ REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 PARAM_ID_CHARS = 16
 """a param_id is at most 16 characters (null-padded on the wire, no terminator when 16 long)"""
-PARAM_CAPABILITIES = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-"""the AUTOPILOT_VERSION.capabilities bit of this encoding (values cast to float, not copied bytewise)"""
-C_CAST_EXACT_INT = 1 << 24
-"""an int up to this magnitude survives the cast to float32 exactly"""
+PARAM_CAPABILITIES = mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+"""the AUTOPILOT_VERSION.capabilities bit of this encoding (an INT32's bytes copied into the float, not cast)"""
+BYTEWISE_SAFE_INT = 1 << 22
+"""an int of smaller magnitude travels bytewise as a finite float or a quiet NaN, which float conversions keep"""
+
+
+def int_to_wire(value: int) -> float:
+    """``param_value`` of an int32 bytewise: its four bytes (little-endian, as on the wire) read as a float32."""
+    return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+
+
+def wire_to_int(wire: float) -> int:
+    """The int32 whose bytes a bytewise ``param_value`` holds."""
+    return struct.unpack("<i", struct.pack("<f", float(wire)))[0]
 SECTIONS = ("loop", "flight", "telemetry", "weights", "failsafe")
 SUCCESSIVE_INNER = ("rule", "lqr")
 """SUCC_INNER's choices: the inner gain by the thesis's rule (2.15) or by dlqr"""
@@ -342,21 +360,23 @@ class Parameter:
         return int(value) if self.kind == INT32 else float(value)
 
     def encode(self, value: Number) -> float:
-        """``param_value`` of ``value`` by C cast: for INT32 the int as a float (exact within 2^24), for REAL32
-        the float32."""
+        """``param_value`` of ``value``: for INT32 its bytes (``int_to_wire``), for REAL32 the float32."""
         if self.kind == INT32:
-            if abs(int(value)) > C_CAST_EXACT_INT:
-                raise ValueError(f"{self.name}: {value} cannot be carried exactly in a float32")
-            return float(int(value))
+            if abs(int(value)) >= BYTEWISE_SAFE_INT:
+                raise ValueError(f"{self.name}: {value} cannot be carried bytewise safely (|value| < 2^22)")
+            return int_to_wire(int(value))
         return float(np.float32(value))
 
     def decode(self, wire: float) -> Number:
-        """The value a ``param_value`` carries: an int for a whole INT32, else the float (refused by ``check``);
-        a REAL32 as the shortest decimal of its float32."""
-        x = float(wire)
+        """The value a ``param_value`` carries: for INT32 the int32 of its bytes, for REAL32 the shortest decimal of
+        its float32. An INT32 sent C-cast by a client (ArduPilot's encoding: a whole float of magnitude 1 or more,
+        which no int of less than 2^22 is bytewise, those being denormals, zero or NaNs) is read as that int."""
         if self.kind == INT32:
-            return int(x) if math.isfinite(x) and x == math.floor(x) else x
-        return float32_value(x)
+            x = float(wire)
+            if math.isfinite(x) and x == math.floor(x) and abs(x) >= 1.0:
+                return int(x)
+            return wire_to_int(wire)
+        return float32_value(float(wire))
 
     def describe(self, value: Number) -> str:
         """``value`` for people: ``lqg (1)``, ``250 Hz``."""

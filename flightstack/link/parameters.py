@@ -37,8 +37,7 @@ list, which the vehicle sends (paced if its link needs it); PARAM_REQUEST_READ b
 (``param_index`` negative, -1 by the spec) or by index; PARAM_SET with the PARAM_VALUE of the
 value in effect: the new one, or the unchanged one after a STATUSTEXT (warning) that names the
 parameter and says why it was refused. ``param_type`` of a PARAM_SET is not trusted: the value
-is read as the vehicle's own type of the parameter (a float that is not whole is then refused
-for an INT32). An unknown name (or index) in a read or a set is answered with a STATUSTEXT
+is read as the vehicle's own type of the parameter (an INT32's bytes, ``parameter_table``). An unknown name (or index) in a read or a set is answered with a STATUSTEXT
 only, no PARAM_VALUE, as PX4 does. Messages for another system or component are ignored
 (target 0 is broadcast), as is every other message.
 """

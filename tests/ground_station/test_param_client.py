@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.link.parameter_table import INT32, REAL32
 from flightstack.link.parameters import ParameterServer, ParameterStore, disarmed_only
-from ground_station.param_client import ParamClient, ParamError, ParamFailure, decode_value
+from ground_station.param_client import ParamClient, ParamError, ParamFailure, decode_value, encode_value
 from tests.ground_station.loopback import MemoryLink
 
 
@@ -229,7 +231,10 @@ def test_messages_from_another_vehicle_do_not_count():
 
 @pytest.mark.timeout(60)
 def test_decode_value():
-    assert decode_value(3.0, INT32) == 3 and isinstance(decode_value(3.0, INT32), int)
+    three = struct.unpack("<f", struct.pack("<i", 3))[0]  # bytewise, as the vehicle and PX4 send it
+    assert decode_value(three, INT32) == 3 and isinstance(decode_value(three, INT32), int)
+    assert decode_value(encode_value(-7, INT32), INT32) == -7 and encode_value(3, INT32) == three
+    assert decode_value(encode_value(200, mavlink.MAV_PARAM_TYPE_UINT8), mavlink.MAV_PARAM_TYPE_UINT8) == 200
     assert decode_value(float(np.float32(0.1)), REAL32) == 0.1
     assert decode_value(2.0, REAL32) == 2.0 and isinstance(decode_value(2.0, REAL32), float)
     with pytest.raises(ValueError, match=r"1\.\.16 ASCII"):

@@ -94,5 +94,6 @@ def test_the_ack_goes_back_to_the_sender_and_the_version_says_what_we_speak():
         mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_RESULT_DENIED, 255, 190)
     v = autopilot_version((0, 1, 2))
     assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE  # as PX4
+    assert not v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     assert v.flight_sw_version == (1 << 16) | (2 << 8)

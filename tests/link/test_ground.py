@@ -16,6 +16,7 @@ from flightstack.link.background import BackgroundWork
 from flightstack.link.ground import GroundLink
 from flightstack.link.hil import new_link
 from flightstack.link.modes import custom_mode
+from flightstack.link.parameter_table import int_to_wire
 from flightstack.link.parameters import ParameterStore
 from flightstack.mission.commander import Mode
 from flightstack.mission.flight import FlightExecutive
@@ -207,7 +208,8 @@ def test_losing_the_ground_station_in_flight_holds_and_a_parameter_takes_effect_
     assert rig.executive.settings.land_speed_m_s == pytest.approx(0.3)
     assert rig.endpoint.of("PARAM_VALUE")[-1].param_value == pytest.approx(0.3)
     rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    rig.endpoint.give(mavlink.MAVLink_param_set_message(1, 1, b"LOOP_CONTROLLER", 1.0, mavlink.MAV_PARAM_TYPE_INT32))
+    rig.endpoint.give(mavlink.MAVLink_param_set_message(1, 1, b"LOOP_CONTROLLER", int_to_wire(1),
+                                                        mavlink.MAV_PARAM_TYPE_INT32))
     rig.tick()
     assert rig.endpoint.of("PARAM_VALUE")[-1].param_value == 0.0  # refused while armed: still successive
     assert "disarm first" in texts(rig.endpoint)

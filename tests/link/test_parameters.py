@@ -24,6 +24,7 @@ from flightstack.link.parameter_table import (
     SECTION_SETTINGS,
     Parameter,
     controller_keywords,
+    int_to_wire,
     parameter_markdown,
     parameter_table,
 )
@@ -395,22 +396,27 @@ def test_enum_round_trip(table):
 
 
 @pytest.mark.timeout(60)
-def test_c_cast_encoding(table):
+def test_bytewise_encoding(table):
+    """PX4's encoding (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE): an INT32's four bytes are the float field's."""
     p = by_name(table)
-    assert PARAM_CAPABILITIES == mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-    assert p["LOOP_CONTROLLER"].encode(3) == 3.0  # the int as a float, not its bytes
-    assert p["LOOP_CONTROLLER"].decode(3.0) == 3 and p["LOOP_CONTROLLER"].decode(2.5) == 2.5
+    assert PARAM_CAPABILITIES == mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     packed = mavlink.MAVLink_param_value_message(b"LOOP_CONTROLLER", p["LOOP_CONTROLLER"].encode(3), INT32, 96,
                                                  0).pack(mavlink.MAVLink(None, 1, 1))
-    assert struct.pack("<f", 3.0) in packed and struct.pack("<i", 3) not in packed
+    assert struct.pack("<i", 3) in packed and struct.pack("<f", 3.0) not in packed
+    assert p["LOOP_CONTROLLER"].decode(struct.unpack("<f", struct.pack("<i", 3))[0]) == 3
+    assert p["LOOP_CONTROLLER"].decode(3.0) == 3  # a C-cast client (MAVProxy) is understood too
+    assert p["LOOP_CONTROLLER"].decode(2.5) == struct.unpack("<i", struct.pack("<f", 2.5))[0]  # bytes: refused later
+    wide = Parameter("WIDE_INT", INT32, 0, -(1 << 30), 1 << 30, "", "", "loop", "x")
+    for value in (0, 1, 2, 250, -1, -2, -(1 << 21), (1 << 22) - 1):  # denormals, zero, quiet NaNs: all kept
+        roundtrip = mavlink.MAVLink(None, 255, 190).parse_buffer(mavlink.MAVLink_param_value_message(
+            b"WIDE_INT", wide.encode(value), INT32, 1, 0).pack(mavlink.MAVLink(None, 1, 1)))[0]
+        assert wide.decode(roundtrip.param_value) == value
+    with pytest.raises(ValueError, match="bytewise"):
+        wide.encode(1 << 22)
     assert p["FLT_LAND_M_S"].encode(0.1) == float(np.float32(0.1)) != 0.1
     assert p["FLT_LAND_M_S"].decode(float(np.float32(0.1))) == 0.1  # the shortest decimal of the float32
     assert p["FLT_LAND_M_S"].decode(float(np.float32(0.3))) == 0.3
     assert p["LOOP_RATE_HZ"].decode(250.0) == 250.0
-    wide = Parameter("WIDE_INT", INT32, 0, -(1 << 30), 1 << 30, "", "", "loop", "x")
-    assert wide.encode(1 << 24) == 16777216.0
-    with pytest.raises(ValueError, match="float32"):
-        wide.encode((1 << 24) + 1)
 
 
 @pytest.mark.timeout(60)
@@ -490,10 +496,11 @@ def test_set_accepted_and_refused(store):
     (reply,) = [wire(m) for m in server.handle(param_set("FLT_LAND_M_S", 0.3))]
     assert (reply.param_id, reply.param_index, reply.param_value) == ("FLT_LAND_M_S", 9, float(np.float32(0.3)))
     assert store.get("FLT_LAND_M_S") == 0.3 and store.flight_settings().land_speed_m_s == 0.3
-    (reply,) = [wire(m) for m in server.handle(param_set("LOOP_CONTROLLER", 2.0, REAL32))]  # type from the table
-    assert (reply.param_value, reply.param_type) == (2.0, INT32) and store.loop_settings().controller == "feedback_lin"
+    two = int_to_wire(2)  # bytewise
+    (reply,) = [wire(m) for m in server.handle(param_set("LOOP_CONTROLLER", two, REAL32))]  # type from the table
+    assert (reply.param_value, reply.param_type) == (two, INT32) and store.loop_settings().controller == "feedback_lin"
     assert changes == [("FLT_LAND_M_S", 0.3), ("LOOP_CONTROLLER", 2)]
-    assert [wire(m).param_value for m in server.handle(param_set("LOOP_CONTROLLER", 2.0, INT32))] == [2.0]
+    assert [wire(m).param_value for m in server.handle(param_set("LOOP_CONTROLLER", 2.0, INT32))] == [two]
     assert len(changes) == 2  # unchanged: no callback
 
     out = [wire(m) for m in server.handle(param_set("LOOP_RATE_HZ", 2000.0))]
@@ -501,9 +508,9 @@ def test_set_accepted_and_refused(store):
     assert texts(out) == "LOOP_RATE_HZ refused: must be in [1, 1000] Hz, got 2000; stays 250 Hz"
     assert out[0].id == out[1].id != 0 and [m.chunk_seq for m in out[:2]] == [0, 1]
     assert (out[-1].param_id, out[-1].param_value, out[-1].param_index) == ("LOOP_RATE_HZ", 250.0, 2)
-    out = [wire(m) for m in server.handle(param_set("LOOP_CONTROLLER", 1.5, INT32))]
-    assert kinds(out) == ["STATUSTEXT"] * (len(out) - 1) + ["PARAM_VALUE"] and out[-1].param_value == 2.0
-    assert texts(out).startswith("LOOP_CONTROLLER refused: must be a whole number in 0..3")
+    out = [wire(m) for m in server.handle(param_set("LOOP_CONTROLLER", 1.5, INT32))]  # the bytes of an int too big
+    assert kinds(out) == ["STATUSTEXT"] * (len(out) - 1) + ["PARAM_VALUE"] and out[-1].param_value == two
+    assert texts(out).startswith("LOOP_CONTROLLER refused: must be in 0..3")
     assert texts(out).endswith("stays feedback_lin (2)")
     out = [wire(m) for m in server.handle(param_set("FLT_TKO_ALT_M", math.nan))]
     assert texts(out) == "FLT_TKO_ALT_M refused: must be a finite number, got nan; stays 0.5 m"
