@@ -5,7 +5,7 @@ What the vehicle accepts:
 
 | command | params | does |
 | --- | --- | --- |
-| COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm | ARM (pre-arm checks), DISARM (not airborne, even forced: p2 21196) |
+| COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm, p2 21196 forced | ARM (pre-arm checks; armed already: nothing), DISARM (not airborne; disarmed already: nothing), forced: KILL (motors stop in any mode) |
 | NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
 | MISSION_START (300) | p1 first, p2 last item (0, 0: the mission as START flies it; p2 0: to its end) | START (on the ground it takes off first; flown already: nothing); with items, that part of the mission (``ground.py``) |
 | DO_SET_MISSION_CURRENT (224) | p1 item (-1: the current), p2 reset 0 or 1 | as MISSION_SET_CURRENT (``ground.py``) |
@@ -34,7 +34,7 @@ from flightstack.link.telemetry import PROTOCOL_VERSION_ID
 from flightstack.mission.commander import Event
 
 FORCE_DISARM = 21196
-"""COMPONENT_ARM_DISARM p2 that forces a disarm (refused here in flight: the vehicle would fall)"""
+"""COMPONENT_ARM_DISARM p2 that forces a disarm: the motors stop in every mode (the vehicle falls if flying)"""
 
 REQUESTABLE = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION, PROTOCOL_VERSION_ID)
 """the messages REQUEST_MESSAGE may ask for"""
@@ -67,8 +67,8 @@ def decode_command(msg) -> CommandRequest:
     if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
         if p[0] == 1.0:
             return CommandRequest(cmd, Event.ARM)
-        if p[0] == 0.0:
-            return CommandRequest(cmd, Event.DISARM)
+        if p[0] == 0.0:  # p2 21196: forced, in the air too (PX4's Commander; MAVSDK kill(), QGC's emergency stop)
+            return CommandRequest(cmd, Event.KILL if p[1] == FORCE_DISARM else Event.DISARM)
         return CommandRequest(cmd, refusal=f"arm/disarm param1 must be 1 or 0, got {p[0]:g}")
     if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
         if math.isnan(z):

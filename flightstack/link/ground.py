@@ -389,6 +389,14 @@ class GroundLink:
         if req.mission_range is not None:
             self._start_range(msg, *req.mission_range, link, state, time_usec)
             return
+        mode = self.executive.mode
+        if (req.event is Event.ARM and mode is not Mode.DISARMED) or (req.event is Event.DISARM
+                                                                       and mode is Mode.DISARMED):
+            # armed already, or disarmed already (a client retrying after a lost ACK): PX4's Commander answers
+            # ACCEPTED and changes nothing
+            self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
+            self.say(mavlink.MAV_SEVERITY_INFO, f"{req.event.value}: {self.executive.mode.value} already")
+            return
         if req.event is Event.START and self._repeated_start():
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
             return

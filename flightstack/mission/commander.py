@@ -15,10 +15,12 @@ Modes::
     LAND      descending until touchdown is detected
     RTL       returning to above home, then descending until touchdown
 
-Events are commands (ARM, DISARM, TAKEOFF, START, HOLD, LAND, RTL) and conditions the
+Events are commands (ARM, DISARM, KILL, TAKEOFF, START, HOLD, LAND, RTL) and conditions the
 executive detects (TAKEOFF_DONE, MISSION_DONE, TOUCHDOWN, SENSOR_LOSS). SENSOR_LOSS
 stops the motors in every mode: without a position the vehicle cannot fly (in SITL the
-failsafe is a motor stop, reported, with a non-zero exit).
+failsafe is a motor stop, reported, with a non-zero exit). KILL is the operator's emergency
+stop (a forced disarm: COMPONENT_ARM_DISARM with 21196, MAVSDK's ``kill()``, QGC's emergency
+stop): the motors stop in every mode, in the air too, as PX4 does.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class Event(Enum):
     MISSION_DONE = "mission done"
     TOUCHDOWN = "touchdown"
     SENSOR_LOSS = "sensor loss"
+    KILL = "kill"
 
 
 M, E = Mode, Event
@@ -81,6 +84,7 @@ TRANSITIONS = MappingProxyType({
     (M.RTL, E.LAND): M.LAND,
     (M.RTL, E.TOUCHDOWN): M.DISARMED,
     **{(mode, E.SENSOR_LOSS): M.DISARMED for mode in M},
+    **{(mode, E.KILL): M.DISARMED for mode in M},
 })
 """(mode, event) -> the next mode; every pair not listed is refused"""
 

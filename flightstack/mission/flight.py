@@ -349,7 +349,7 @@ class FlightExecutive:
         self._ending_seq = None  # a command takes over the mission's own landing
         if event is Event.ARM:
             self.home, self._home_yaw, self.finished = np.array(state.pos, float), float(state.euler[2]), False
-        elif event is Event.DISARM:
+        elif event in (Event.DISARM, Event.KILL):
             self.phase = None
         elif self.mode is Mode.TAKEOFF:
             self._start_after_takeoff = event is Event.START

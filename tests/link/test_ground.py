@@ -737,3 +737,22 @@ def test_protocol_version_is_answered_as_qgc_asks_for_it():
         assert rig.command(*params) == mavlink.MAV_RESULT_ACCEPTED
         (answer,) = rig.endpoint.of("PROTOCOL_VERSION")
         assert (answer.version, answer.min_version, answer.max_version) == (200, 100, 200)
+
+
+@pytest.mark.timeout(120)
+def test_arming_twice_is_accepted_and_a_forced_disarm_stops_the_motors_in_the_air():
+    """A retried ARM (its ACK lost) or DISARM changes nothing and is ACCEPTED, as PX4's Commander answers; 21196 in
+    p2 is the emergency stop (MAVSDK kill(), QGC's), which PX4 obeys in the air too; a plain disarm there is not."""
+    rig = Rig()
+    arm = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_ACCEPTED  # disarmed already
+    assert rig.command(*arm) == mavlink.MAV_RESULT_ACCEPTED and rig.command(*arm) == mavlink.MAV_RESULT_ACCEPTED
+    assert rig.executive.mode is Mode.ARMED and "arm: armed already" in texts(rig.endpoint)
+    assert rig.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == mavlink.MAV_RESULT_ACCEPTED
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 20.0, "the takeoff")
+    assert rig.command(*arm) == mavlink.MAV_RESULT_ACCEPTED and rig.executive.mode is Mode.HOLD
+    assert rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mavlink.MAV_RESULT_DENIED
+    assert rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == mavlink.MAV_RESULT_ACCEPTED
+    assert rig.executive.mode is Mode.DISARMED
+    rig.tick(round(2.0 / 0.004))
+    assert rig.world.plant.on_ground  # it fell: nothing held it up

@@ -49,6 +49,7 @@ EXPECTED = {  # the flight rules, written out here from docs/running.md, not rea
     (L, Event.HOLD): H, (L, Event.TOUCHDOWN): D,
     (R, Event.HOLD): H, (R, Event.LAND): L, (R, Event.TOUCHDOWN): D,
     **{(mode, Event.SENSOR_LOSS): D for mode in Mode},  # motors stopped, whatever the mode
+    **{(mode, Event.KILL): D for mode in Mode},  # the operator's emergency stop, whatever the mode
 }
 
 
@@ -59,9 +60,10 @@ def test_the_table_is_the_flight_rules_and_every_mode_can_reach_the_ground():
         while todo:
             mode = todo.pop()
             for (m, event), after in EXPECTED.items():
-                if m is mode and event is not Event.SENSOR_LOSS and after not in seen:
+                if m is mode and event not in (Event.SENSOR_LOSS, Event.KILL) and after not in seen:
                     seen.add(after)
                     todo.append(after)
         assert Mode.DISARMED in seen, start
     airborne_to_ground = {(m, e) for (m, e), after in EXPECTED.items() if m.airborne and not after.airborne}
-    assert {e for _, e in airborne_to_ground} <= {Event.TOUCHDOWN, Event.SENSOR_LOSS}  # no disarm in the air
+    # no disarm in the air: only the touchdown, the failsafe and the emergency stop
+    assert {e for _, e in airborne_to_ground} <= {Event.TOUCHDOWN, Event.SENSOR_LOSS, Event.KILL}
