@@ -30,7 +30,8 @@ hands each message to its service, and sends what they answer:
   which only a disarmed vehicle allows); LOOP_RATE_HZ is the simulator's too and is refused;
 * telemetry: the streams of ``TelemetryRates`` on the loop's rates table (one base tick),
   from the measured state, the reference and the rotor commands; STATUSTEXT for every mode
-  change and refusal; HOME_POSITION once home is set.
+  change and refusal; HOME_POSITION from the first sample on (where the vehicle stands, then where
+  it armed), as PX4 sets its home once its position is valid.
 * GCS loss: with a ground station heard before and silent on every link for
   ``gcs_timeout_s``, a flying vehicle does ``gcs_action`` (continue, hold or land), once per loss.
 
@@ -146,6 +147,8 @@ class GroundLink:
         self._gcs_lost_handled = False
         self._text_id = 0
         self.tick_count = 0
+        self._first_position: np.ndarray | None = None
+        """the vehicle's position [m] ENU at its first sample: its home until it arms"""
 
     # --- parameters -------------------------------------------------------------------
     def _allow(self, parameter: Parameter, value) -> str | None:
@@ -353,6 +356,8 @@ class GroundLink:
         Returns the transitions the commands (and the GCS-loss failsafe) made, accepted or refused."""
         self._made: list[Transition] = []
         self._now_s = now_s
+        if self._first_position is None:
+            self._first_position = np.array(state.pos, float)
         self._verdicts(now_s, state, m.time_usec)
         for link, msg in self.endpoint.poll():
             kind = msg.get_type()
@@ -408,7 +413,7 @@ class GroundLink:
         if req.message_id is not None:
             reply = self._requested(req.message_id)
             if reply is None:
-                self.say(mavlink.MAV_SEVERITY_WARNING, "no home position yet: the vehicle has not armed")
+                self.say(mavlink.MAV_SEVERITY_WARNING, "no home position yet: no position has arrived")
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED if reply else mavlink.MAV_RESULT_DENIED)], link)
             if reply is not None:
                 self._send([reply], link)
@@ -508,7 +513,10 @@ class GroundLink:
         return self._home_message()
 
     def _home_message(self):
-        home = self.executive.home
+        """HOME_POSITION: where the vehicle armed, or before it first arms where it first stood, as PX4 sets its
+        home once it has a valid position (QGroundControl and MAVSDK's health wait for it); None before any
+        sample."""
+        home = self.executive.home if self.executive.home is not None else self._first_position
         if home is None:
             return None
         return tm.home_position(tuple(enu_to_geodetic(home, self.origin_lla)), home)

@@ -160,12 +160,13 @@ def test_a_feasible_mission_is_accepted_and_an_infeasible_one_refused_keeping_th
 
 
 @pytest.mark.timeout(60)
-def test_commands_are_acknowledged_refusals_say_why_and_home_is_given_after_arming():
+def test_commands_are_acknowledged_refusals_say_why_and_home_is_given_before_and_after_arming():
     rig = Rig()
     rig.tick(5)
     assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
     assert rig.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION) == \
-        mavlink.MAV_RESULT_DENIED
+        mavlink.MAV_RESULT_ACCEPTED  # where it stands, before it arms (PX4's order; QGC waits for it)
+    assert abs(rig.endpoint.of("HOME_POSITION")[-1].latitude - round(Config().loop.origin_lat_deg * 1e7)) < 20
     assert rig.command(mavlink.MAV_CMD_DO_SET_SERVO, 1, 1500) == mavlink.MAV_RESULT_UNSUPPORTED
     assert rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
     assert rig.executive.mode is Mode.ARMED
