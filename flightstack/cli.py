@@ -330,6 +330,8 @@ def _run(args: argparse.Namespace) -> int:
             sensor_timeout_s=sensor_timeout_s, startup_timeout_s=startup_timeout_s,
             planner=planner_name if args.planner else settings.planner))
         ground = _ground_link(args, vehicle, effective)
+        if ground is not None:  # its planner imports while the vehicle starts; a client's first upload should not
+            ground.background.wait_warm(startup_timeout_s)
         loop = VehicleLoop(vehicle, sitl=(host, int(port)), sensor_timeout_s=sensor_timeout_s,
                            startup_timeout_s=startup_timeout_s,
                            end_s=end_s, log_path=args.log, realtime=args.realtime, verbose=not args.json, rates=rates,
@@ -338,7 +340,7 @@ def _run(args: argparse.Namespace) -> int:
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         print(f"flightstack run: plan refused: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
-    except (ParamError, WaypointFileError, ValueError, OSError) as exc:
+    except (ParamError, WaypointFileError, ValueError, OSError, TimeoutError) as exc:
         print(f"flightstack run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -137,6 +137,8 @@ class CommandClient(VehicleClient):
     """COMMAND_LONG and its COMMAND_ACK, re-sent on timeout (``confirmation`` counts the tries)."""
 
     RECEIVED = ("COMMAND_ACK", "STATUSTEXT")
+    IN_PROGRESS_S = 120.0
+    """how long a command answered IN_PROGRESS may take to its final ACK [s] (a START waiting for a long plan)"""
 
     def __init__(self, conn, target_system: int, target_component: int, timeout_s: float = 1.5, retries: int = 3):
         super().__init__(conn, target_system, target_component, timeout_s, retries, clock=time.monotonic)
@@ -152,6 +154,9 @@ class CommandClient(VehicleClient):
             deadline = self._clock() + self.timeout_s
             while (msg := self._recv(deadline)) is not None:
                 if msg.get_type() != "COMMAND_ACK" or msg.command != command:
+                    continue
+                if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:  # the final ACK follows (common.xml); keep waiting
+                    deadline = self._clock() + self.IN_PROGRESS_S
                     continue
                 if msg.result == mavlink.MAV_RESULT_ACCEPTED:
                     return

@@ -15,6 +15,12 @@ in compiled code that holds it: measured, a 1000-item spline held single ticks f
 every CPU this machine has, whatever CPU the vehicle was pinned to, at a lower priority
 (nice 10), so that where it shares a CPU with the loop the loop comes first. ``in_thread=True``
 runs the same jobs on a thread instead, for tests that stand in for a job.
+
+The worker reports when its warm-up is done (:meth:`BackgroundWork.wait_warm`); the vehicle
+waits for that before its first tick, while it starts anyway: a cold worker imports numpy,
+scipy, python-control and the planners, seconds at its low priority while the vehicle and the
+simulator start, and a client that uploads and starts a mission the moment it sees the
+vehicle (MAVSDK does) found its first plan still on the way.
 """
 
 from __future__ import annotations
@@ -30,6 +36,11 @@ from typing import Any
 
 NICE = 10
 """how much lower the worker process's priority is than the vehicle's"""
+
+
+class WarmedUp:
+    """The key of the Done the worker sends once its warm-up is over (a class: it unpickles as itself, and no job
+    has it as its key)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +60,7 @@ def _work(todo, done, in_process: bool, warm_up) -> None:
         threading.Thread(target=_end_with, args=(os.getppid(),), daemon=True).start()
     if warm_up is not None:
         warm_up()
+    done.put(Done(WarmedUp))
     while (job := todo.get()) is not None:
         key, fn, args = job
         try:
@@ -84,6 +96,24 @@ class BackgroundWork:
         """the jobs submitted and not yet collected, in order"""
         self._ready: list[Done] = []
         """finished jobs taken off the queue by :meth:`wait_idle`, for the next :meth:`finished`"""
+        self.warm = False
+        """the worker has done its warm-up (it has imported the jobs' modules)"""
+
+    def _take(self, item: Done) -> None:
+        if item.key is WarmedUp:
+            self.warm = True
+        else:
+            self._ready.append(item)
+
+    def wait_warm(self, timeout_s: float) -> None:
+        """Wait until the worker has done its warm-up (for the vehicle's start, before its first tick: a plan
+        asked for earlier would pay for the imports); raises TimeoutError after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while not self.warm:
+            try:
+                self._take(self._done.get(timeout=max(deadline - time.monotonic(), 1e-3)))
+            except queue.Empty:
+                raise TimeoutError(f"the planning worker was not ready within {timeout_s:g} s") from None
 
     def submit(self, key: Hashable, job: Callable[..., Any], *args) -> None:
         """Run ``job(*args)`` on the worker after the jobs before it."""
@@ -96,12 +126,12 @@ class BackgroundWork:
 
     def finished(self) -> list[Done]:
         """The jobs that have finished since the last call, in the order they finished (never waits)."""
-        done, self._ready = self._ready, []
-        while len(done) < len(self._keys):
+        while len(self._ready) < len(self._keys):
             try:
-                done.append(self._done.get_nowait())
+                self._take(self._done.get_nowait())
             except queue.Empty:
                 break
+        done, self._ready = self._ready, []
         for item in done:
             self._keys.remove(item.key)
         return done
@@ -112,7 +142,7 @@ class BackgroundWork:
         deadline = time.monotonic() + timeout_s
         while len(self._ready) < len(self._keys):
             try:
-                self._ready.append(self._done.get(timeout=max(deadline - time.monotonic(), 1e-3)))
+                self._take(self._done.get(timeout=max(deadline - time.monotonic(), 1e-3)))
             except queue.Empty:
                 raise TimeoutError(f"background jobs not done within {timeout_s:g} s") from None
 

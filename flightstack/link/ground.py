@@ -137,6 +137,8 @@ class GroundLink:
         self._from_plans: dict[_From, Done] = {}
         """plans of the mission from an item, just back from the worker, while the requests waiting for them run"""
         self._waiting: dict[_From, list[Callable[[State, int], None]]] = {}
+        self._after_plan: dict[tuple[MissionItem, ...], list[Callable[[State, int], None]]] = {}
+        """STARTs that came while their mission was still being planned: asked again when its plan is back"""
         """what to do again, at the tick its plan is back, for each plan of the mission from an item on the worker"""
         self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
         self.parameters = ParameterServer(store, allow=self._allow, on_change=self._changed)
@@ -210,9 +212,9 @@ class GroundLink:
             again(state, time_usec)
         del self._from_plans[done.key]
 
-    def _prepared(self, done: Done, now_s: float) -> None:
+    def _prepared(self, done: Done, now_s: float, state: State, time_usec: int) -> None:
         """A plan from the worker: the verdict on an upload waiting for it, or the late one on a mission accepted
-        before its plan was done."""
+        before its plan was done (and then the STARTs that wait for it are answered)."""
         items = done.key
         self._planning.pop(items, None)
         if done.error is None:
@@ -232,6 +234,8 @@ class GroundLink:
             else:
                 self._refused[items] = rejection.message
                 self.say(mavlink.MAV_SEVERITY_ERROR, f"{rejection.message}; START is refused")
+        for again in self._after_plan.pop(items, []):
+            again(state, time_usec)
 
     def _verdicts(self, now_s: float, state: State, time_usec: int) -> None:
         """Plans that have finished; and an upload whose plan takes longer than VERDICT_WAIT_S is accepted now."""
@@ -239,12 +243,26 @@ class GroundLink:
             if isinstance(done.key, _From):
                 self._planned_from(done, state, time_usec)
             else:
-                self._prepared(done, now_s)
+                self._prepared(done, now_s, state, time_usec)
         waiting = self.missions.checking
         if waiting is not None and now_s - self._planning.get(waiting, now_s) > VERDICT_WAIT_S:
             self._send_mission(self.missions.conclude(waiting, None, now_s), self._upload_link)
             self.say(mavlink.MAV_SEVERITY_NOTICE, f"mission of {len(waiting)} items accepted; still planning it: "
                                                   "START waits for the plan")
+
+    def _wait_for_plan(self, again: Callable[[State, int], None]) -> bool:
+        """A START while the server's mission is still being planned: True, and ``again`` runs at the tick its plan
+        is back (the command then answered ACCEPTED, or DENIED with the planner's reason). A client's START right
+        after its upload (MAVSDK's start_mission) so waits for the plan instead of being refused; the COMMAND_ACK
+        meanwhile is IN_PROGRESS (common.xml: "Command is valid, and is being executed. This will be followed by
+        further progress updates ... and must terminate by sending a COMMAND_ACK message with final result")."""
+        items = self.missions.mission
+        if not (items and items in self._planning and items not in self._refused):
+            return False
+        if items not in self._after_plan:
+            self.say(mavlink.MAV_SEVERITY_INFO, "start mission: waiting for the plan")
+        self._after_plan.setdefault(items, []).append(again)
+        return True
 
     def _not_startable(self) -> tuple[int, str] | None:
         """(MAV_RESULT, why) when the server's mission cannot be started now: still planning, or refused late."""
@@ -405,6 +423,9 @@ class GroundLink:
         if req.event is Event.START and self._repeated_start():
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
             return
+        if req.event is Event.START and self._wait_for_plan(lambda s, t: self._command(msg, link, s, t)):
+            self._send([command_ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)], link)
+            return
         if req.event is Event.START and (refusal := self._not_startable()) is not None:
             result, why = refusal
             self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {why}")
@@ -430,6 +451,8 @@ class GroundLink:
             self.say(mavlink.MAV_SEVERITY_WARNING, wanted)
             return
         if wanted is Event.START and self._repeated_start():
+            return
+        if wanted is Event.START and self._wait_for_plan(lambda s, t: self._set_mode(msg, s, t)):
             return
         if wanted is Event.START and (refusal := self._not_startable()) is not None:
             self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {refusal[1]}")
@@ -468,8 +491,12 @@ class GroundLink:
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
             self.say(mavlink.MAV_SEVERITY_INFO, f"start mission: {span} are being flown already")
             return
+        in_range = first < count and (last is None or last < count)
+        if in_range and self._wait_for_plan(lambda s, t: self._start_range(msg, first, last, link, s, t)):
+            self._send([command_ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)], link)
+            return
         refusal = self._not_startable()
-        if refusal is None and not (first < count and (last is None or last < count)):
+        if refusal is None and not in_range:
             refusal = mavlink.MAV_RESULT_DENIED, f"cannot fly {span}: the mission has {count} items"
         if refusal is None and next_mode(ex.mode, Event.START).accepted:  # else the executive says why not
             try:
@@ -617,4 +644,14 @@ def _prepare(items: tuple[MissionItem, ...], params, planner: str, speed_m_s: fl
 
 
 def _warm_up() -> None:
-    """On a new worker: nothing to do; unpickling this function has imported this module and the planners."""
+    """On a new worker: a small mission planned with its references, so that the first upload finds the planner's
+    modules imported and its first calls made. Without it a 4-waypoint mission uploaded by MAVSDK a few seconds
+    after start took more than VERDICT_WAIT_S, and the START MAVSDK sends right after was refused."""
+    from flightstack.model.flatness import FlatnessMap
+    from flightstack.params import VehicleParams
+
+    corners = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0)]
+    items = tuple(MissionItem(i, mavlink.MAV_FRAME_LOCAL_ENU, mavlink.MAV_CMD_NAV_WAYPOINT, x=round(x * 1e4),
+                              y=round(y * 1e4), z=2.0) for i, (x, y) in enumerate(corners))
+    params = VehicleParams()
+    _prepare(items, params, WAYPOINT_PLANNER, 2.0, None, FlatnessMap(params), 250.0)

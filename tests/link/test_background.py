@@ -78,3 +78,24 @@ def test_the_worker_process_ends_when_the_vehicle_is_killed(tmp_path):
     finally:
         if vehicle.poll() is None:
             vehicle.kill()
+
+
+def _slow_warm_up() -> None:
+    time.sleep(0.5)
+
+
+@pytest.mark.timeout(60)
+def test_the_vehicle_can_wait_for_the_warm_up_and_it_is_never_taken_for_a_job():
+    """flightstack run waits for it before its first tick (a client's first upload otherwise paid for the worker's
+    imports, and MAVSDK's START right after was refused)."""
+    work = BackgroundWork(warm_up=_slow_warm_up)
+    try:
+        work.submit("early", math.sqrt, 9.0)  # queued behind the warm-up
+        assert not work.warm
+        work.wait_warm(30)
+        assert work.warm
+        assert [d.key for d in collect(work, 1)] == ["early"] and work.finished() == []
+        with pytest.raises(TimeoutError, match="not ready within"):
+            BackgroundWork(in_thread=True, warm_up=lambda: time.sleep(5)).wait_warm(0.1)
+    finally:
+        work.close()

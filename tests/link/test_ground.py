@@ -482,8 +482,9 @@ def test_a_plan_refused_within_the_wait_is_refused_in_the_ack_and_the_old_missio
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("verdict", ["planned", "refused"])
 def test_a_slow_plan_is_accepted_at_the_wait_and_start_waits_for_its_verdict(monkeypatch, verdict):
-    """No client times out waiting for the ACK, whatever the planner takes; START is refused until the plan is there
-    (TEMPORARILY_REJECTED), or for good when the planner refuses it (DENIED, with its reason)."""
+    """No client times out waiting for the ACK, whatever the planner takes; a START meanwhile is IN_PROGRESS until
+    the plan is there, then ACCEPTED and flown, or DENIED with the planner's reason (MAVSDK starts right after its
+    upload)."""
     from flightstack.link.ground import VERDICT_WAIT_S
     from flightstack.mission.semantics import MissionRefused
 
@@ -495,17 +496,22 @@ def test_a_slow_plan_is_accepted_at_the_wait_and_start_waits_for_its_verdict(mon
     assert [a.type for a in rig.endpoint.of("MISSION_ACK")] == [mavlink.MAV_MISSION_ACCEPTED]
     assert rig.ground.missions.mission == tuple(SQUARE) and "still planning it" in texts(rig.endpoint)
     rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-    assert "still being planned" in texts(rig.endpoint) and rig.executive.mode is Mode.ARMED
+    assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_IN_PROGRESS
+    assert "waiting for the plan" in texts(rig.endpoint)
+    rig.tick(50)
+    assert rig.executive.mode is Mode.ARMED and len(rig.endpoint.of("COMMAND_ACK")) == 2  # arm, IN_PROGRESS
     slow.release.set()
     rig.ground.background.wait_idle(30)
     rig.tick()
+    final = rig.endpoint.of("COMMAND_ACK")[-1]
+    assert final.command == mavlink.MAV_CMD_MISSION_START
     if verdict == "planned":
         assert "mission of 4 items planned" in texts(rig.endpoint) and rig.executive.mission is not None
-        assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+        assert final.result == mavlink.MAV_RESULT_ACCEPTED and rig.executive.mode is Mode.TAKEOFF
         rig.until(lambda: 3 in rig.reached(), 60.0, "the end of the mission")
     else:
         assert "mission refused: leg from item 0 to 3: no speed flies it; START is refused" in texts(rig.endpoint)
+        assert final.result == mavlink.MAV_RESULT_DENIED
         assert rig.command(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_DENIED
         assert rig.executive.mode is Mode.ARMED
 
