@@ -231,8 +231,8 @@ def _plan_mission(args: argparse.Namespace) -> int:
         rows = [("flight", f"{flight.duration_s:.1f} s from arming to {until} ({spent})"),
                 ("mission", f"{planned.length_m:.1f} m in {mission_s:.1f} s (straight legs {straight_m:.1f} m{ratio})"),
                 ("items reached", f"{len(reached)} in flight" + (f", the last at {reached[-1].time_s:.1f} s" if reached
-                                                                 else "") + f"; {done_when_current} when they become "
-                 "current (takeoff, speed, camera and gimbal items)"),
+                                                                 else "") + (f"; {done_when_current} when they become "
+                 "current (takeoff, speed, camera and gimbal items)" if done_when_current else "")),
                 ("end", ENDS[planned.end].format(seq=planned.end_seq))]
         rows += _report_rows(report, limits)[2:]  # the whole flight's peaks and verdict
         _print_rows(rows + [("note", note) for note in planned.notes])

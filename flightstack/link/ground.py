@@ -40,9 +40,9 @@ and valid is planned, with its references, on the worker (a process of its own);
 verdict up to ``VERDICT_WAIT_S``: a plan ready by then is answered as before (ACCEPTED, or
 MAV_MISSION_INVALID with the planner's reason, the previous mission kept). A plan that takes
 longer (a long spline) is ACCEPTED at ``VERDICT_WAIT_S``, so that no client times out waiting,
-and its verdict follows as a STATUSTEXT; until then START is TEMPORARILY_REJECTED ("still
-planning"), and a mission refused that late cannot be started (DENIED with the planner's
-reason). Meanwhile the vehicle flies on what it was flying. This is PX4's order (its ACK says
+and its verdict follows as a STATUSTEXT; a START meanwhile waits for it (COMMAND_ACK
+IN_PROGRESS, then the final ACCEPTED, or DENIED with the planner's reason), and a mission
+refused that late cannot be started. Meanwhile the vehicle flies on what it was flying. This is PX4's order (its ACK says
 the items are valid, its feasibility check runs after, and a mission that fails it cannot be
 started) for the slow plans only; for the others the ACK still carries the verdict, as a
 client that reads the ACK alone expects. A set-current (the message or the command) and a
