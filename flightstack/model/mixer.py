@@ -110,8 +110,11 @@ class Mixer:
 
         spread = abs(dA) + abs(dB)
         s = 1.0
+        tol = 1e-12 * W
         for num, den in ((W, 2 * abs(dA)), (W, 2 * abs(dB)), (2 * f0, spread), (2 * (W - f0), spread)):
-            if num < s * den * (1.0 - 1e-12):  # skips den == 0 and rounding-level excess
+            # skips den below tol (a demand that small moves no rotor by more than tol: in denormal floats the
+            # ratio itself is noise) and rounding-level excess
+            if den > tol and num < s * den * (1.0 - 1e-12):
                 s = num / den
         s = max(s, 0.0)
         a, bb = s * abs(dA), s * abs(dB)
@@ -122,7 +125,6 @@ class Mixer:
         sq = np.array([f0 - s * dA + t, f0 + s * dA + t, f0 - s * dB - t, f0 + s * dB - t])
         np.clip(sq, 0.0, W, out=sq)
         F, tau = self.wrench(sq)
-        tol = 1e-12 * W
         return MixerOutput(
             rotor_speed_sq=sq,
             rotor_speed=np.sqrt(sq),

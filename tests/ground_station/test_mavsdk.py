@@ -11,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.exclusive  # MAVSDK's timeouts are on the wall clock, and so is the plan's wait for the upload's ACK
 @pytest.mark.timeout(480)
 def test_mavsdk_reads_modes_and_parameters_flies_a_mission_holds_and_returns_home():
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "mavsdk_flight_check.py")], capture_output=True,

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from flightstack.model.mixer import Mixer
@@ -23,6 +23,7 @@ def test_hover():
 
 
 @given(unit, unit, unit, unit)
+@example(0.0, 0.0, 0.0, 5e-324)  # a denormal request: the scale's ratio was noise, and read as saturation
 def test_feasible_requests_are_exact(a, b, c, d):
     sq = np.array([a, b, c, d]) * W
     F, tau = MIX.wrench(sq)
