@@ -6,7 +6,7 @@ What the vehicle accepts:
 | command | params | does |
 | --- | --- | --- |
 | COMPONENT_ARM_DISARM (400) | p1 1 arm, 0 disarm, p2 21196 forced | ARM (pre-arm checks; armed already: nothing), DISARM (not airborne; disarmed already: nothing), forced: KILL (motors stop in any mode) |
-| NAV_TAKEOFF (22) | p7 altitude above home [m] (NaN: the mission's) | TAKEOFF |
+| NAV_TAKEOFF (22) | p7 (COMMAND_INT: z, in frame GLOBAL_RELATIVE_ALT(_INT) only) altitude above home [m], at most the mission limit 120 m (NaN: the mission's) | TAKEOFF |
 | MISSION_START (300) | p1 first, p2 last item (0, 0: the mission as START flies it; p2 0: to its end) | START (on the ground it takes off first; flown already: nothing); with items, that part of the mission (``ground.py``) |
 | DO_SET_MISSION_CURRENT (224) | p1 item (-1: the current), p2 reset 0 or 1 | as MISSION_SET_CURRENT (``ground.py``) |
 | NAV_LAND (21) | | LAND where it is |
@@ -32,10 +32,13 @@ from flightstack.link import modes
 from flightstack.link.parameter_table import PARAM_CAPABILITIES
 from flightstack.link.telemetry import PROTOCOL_VERSION_ID
 from flightstack.mission.commander import Event
+from flightstack.mission.items import MissionLimits
 
 FORCE_DISARM = 21196
 """COMPONENT_ARM_DISARM p2 that forces a disarm: the motors stop in every mode (the vehicle falls if flying)"""
 
+TAKEOFF_FRAMES = frozenset({mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+"""COMMAND_INT frames whose z a NAV_TAKEOFF takes: altitude above home"""
 REQUESTABLE = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAVLINK_MSG_ID_HOME_POSITION, PROTOCOL_VERSION_ID)
 """the messages REQUEST_MESSAGE may ask for"""
 
@@ -71,10 +74,17 @@ def decode_command(msg) -> CommandRequest:
             return CommandRequest(cmd, Event.KILL if p[1] == FORCE_DISARM else Event.DISARM)
         return CommandRequest(cmd, refusal=f"arm/disarm param1 must be 1 or 0, got {p[0]:g}")
     if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+        if msg.get_type() == "COMMAND_INT" and msg.frame not in TAKEOFF_FRAMES:
+            # a COMMAND_INT's z is in its frame: an AMSL altitude read as one above home would climb hundreds of m
+            names = ", ".join(mavlink.enums["MAV_FRAME"][f].name for f in sorted(TAKEOFF_FRAMES))
+            return CommandRequest(cmd, refusal=f"takeoff in frame {mavlink.enums['MAV_FRAME'][msg.frame].name} is "
+                                                f"not supported; send z above home in {names}")
         if math.isnan(z):
             return CommandRequest(cmd, Event.TAKEOFF)
-        if not (math.isfinite(z) and 0.0 < z <= 1000.0):
-            return CommandRequest(cmd, refusal=f"takeoff altitude must be in (0, 1000] m above home, got {z:g}")
+        top = MissionLimits().altitude_max_m
+        if not (math.isfinite(z) and 0.0 < z <= top):
+            return CommandRequest(cmd, refusal=f"takeoff altitude must be in (0, {top:g}] m above home (the "
+                                                f"mission altitude limit), got {z:g}")
         return CommandRequest(cmd, Event.TAKEOFF, altitude_m=float(z))
     if cmd == mavlink.MAV_CMD_MISSION_START:
         # common.xml: p1 "first_item: the first mission item to run", p2 "last_item: the last mission item to run

@@ -86,7 +86,7 @@ enumeration's indices; disarm: needs the vehicle disarmed to change):
 | FLT_PRE_SPD_M_S | REAL32 | 0.2 | (0, 10] | m/s |  |
 | FLT_PRE_RAD_S | REAL32 | 0.2 | (0, 10] | rad/s |  |
 | FLT_PRE_TILT_DEG | REAL32 | 10 | (0, 180] | deg |  |
-| TEL_HEARTBEAT_HZ | REAL32 | 1 | [0, 1000] | Hz |  |
+| TEL_HEARTBEAT_HZ | REAL32 | 1 | [1, 1000] | Hz |  |
 | TEL_SYS_STAT_HZ | REAL32 | 1 | [0, 1000] | Hz |  |
 | TEL_EXT_STATE_HZ | REAL32 | 1 | [0, 1000] | Hz |  |
 | TEL_HOME_POS_HZ | REAL32 | 0.2 | [0, 1000] | Hz |  |
@@ -182,7 +182,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.config import GCS_ACTIONS, PLANNER_NAMES, LoopSettings
 from flightstack.control.registry import CONTROLLERS, controller_class
-from flightstack.link.telemetry import TelemetryRates
+from flightstack.link.telemetry import HEARTBEAT_MIN_HZ, TelemetryRates
 from flightstack.mission.flight import FlightSettings
 from flightstack.params import VehicleParams
 
@@ -438,11 +438,16 @@ _FLIGHT = (
     _Spec("FLT_PRE_RAD_S", "prearm_rate_rad_s", "rad/s", 0.0, 10.0, "pre-arm: body rate below this"),
     _Spec("FLT_PRE_TILT_DEG", "prearm_tilt_deg", "deg", 0.0, 180.0, "pre-arm: tilt below this"),
 )
-_TELEMETRY = tuple(
+_TELEMETRY = (
+    # the heartbeat is how a ground station knows the vehicle is there (the devguide's heartbeat protocol: at
+    # least 1 Hz; clients count a system lost after a few missed ones): it cannot be turned off or slowed below that
+    _Spec("TEL_HEARTBEAT_HZ", "heartbeat_hz", "Hz", HEARTBEAT_MIN_HZ, _HZ_MAX,
+          "HEARTBEAT stream rate (at least 1 Hz); must divide LOOP_RATE_HZ", lo_open=False),
+) + tuple(
     _Spec(name, f"{stream.lower()}_hz", "Hz", 0.0, _HZ_MAX, f"{stream} stream rate (0: off); must divide LOOP_RATE_HZ",
           lo_open=False)
     for name, stream in (
-        ("TEL_HEARTBEAT_HZ", "HEARTBEAT"), ("TEL_SYS_STAT_HZ", "SYS_STATUS"),
+        ("TEL_SYS_STAT_HZ", "SYS_STATUS"),
         ("TEL_EXT_STATE_HZ", "EXTENDED_SYS_STATE"), ("TEL_HOME_POS_HZ", "HOME_POSITION"),
         ("TEL_ATT_HZ", "ATTITUDE"), ("TEL_ATT_Q_HZ", "ATTITUDE_QUATERNION"),
         ("TEL_LPOS_HZ", "LOCAL_POSITION_NED"), ("TEL_GPOS_HZ", "GLOBAL_POSITION_INT"),

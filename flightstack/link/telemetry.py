@@ -370,6 +370,10 @@ def statustext(severity: int, text: str, *, chunk_id: int = 1) -> list[mavlink.M
 # ----------------------------------------------------------------------------- stream rates
 
 
+HEARTBEAT_MIN_HZ = 1.0
+"""the slowest heartbeat the vehicle sends [Hz] (the MAVLink heartbeat protocol's "at least 1 Hz")"""
+
+
 @dataclass(frozen=True)
 class TelemetryRates:
     """The rate of each telemetry stream [Hz]; 0 turns a stream off.
@@ -397,6 +401,9 @@ class TelemetryRates:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0.0:
                 raise ValueError(f"{_stream_name(f.name)} rate must be a finite number >= 0 [Hz], got {value!r}")
+        if self.heartbeat_hz < HEARTBEAT_MIN_HZ:
+            raise ValueError(f"HEARTBEAT rate must be at least {HEARTBEAT_MIN_HZ:g} Hz (ground stations count a "
+                             f"vehicle lost without it), got {self.heartbeat_hz!r}")
 
     @property
     def streams(self) -> tuple[str, ...]:

@@ -97,3 +97,16 @@ def test_the_ack_goes_back_to_the_sender_and_the_version_says_what_we_speak():
     assert v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE  # as PX4
     assert not v.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     assert v.flight_sw_version == (1 << 16) | (2 << 8)
+
+
+def test_takeoff_stays_within_the_mission_altitude_limit_and_a_command_int_needs_a_relative_frame():
+    """The issue's case: a COMMAND_INT NAV_TAKEOFF in frame GLOBAL with z = 510 (an AMSL altitude) climbed 510 m."""
+    def takeoff_int(frame, z):
+        msg = mavlink.MAVLink_command_int_message(1, 1, frame, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 0, z)
+        return decode_command(new_link(255, 190).parse_buffer(msg.pack(new_link(255, 190)))[0])
+
+    assert "frame MAV_FRAME_GLOBAL is not supported" in takeoff_int(mavlink.MAV_FRAME_GLOBAL, 510.0).refusal
+    assert "MAV_FRAME_GLOBAL_RELATIVE_ALT" in takeoff_int(mavlink.MAV_FRAME_LOCAL_NED, 5.0).refusal
+    assert takeoff_int(mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 5.0).altitude_m == 5.0
+    assert "(0, 120] m above home" in decode_command(long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 500.0)).refusal
+    assert decode_command(long(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 120.0)).altitude_m == 120.0

@@ -142,8 +142,8 @@ def test_names_types_and_flags(table):
     assert p["FS_GCS_ACTION"].choices == ("continue", "hold", "land") == GCS_ACTIONS
     assert p["SUCC_INNER"].choices == ("rule", "lqr")
     assert (p["LOOP_RATE_HZ"].min, p["LOOP_RATE_HZ"].max, p["LOOP_RATE_HZ"].min_open) == (1.0, 1000.0, False)
-    for t in (q for q in table if q.section == "telemetry"):
-        assert (t.min, t.max, t.min_open, t.unit) == (0.0, 1000.0, False, "Hz")
+    for t in (q for q in table if q.section == "telemetry"):  # 0 turns a stream off, but never the heartbeat
+        assert (t.min, t.max, t.min_open, t.unit) == (1.0 if t.name == "TEL_HEARTBEAT_HZ" else 0.0, 1000.0, False, "Hz")
     for f in (q for q in table if q.section == "flight"):
         assert f.min == 0.0 and f.min_open  # positive stays positive
 

@@ -444,3 +444,10 @@ def test_protocol_version_is_laid_out_as_the_generator_lays_out_its_definition(t
     (got,) = dialect.MAVLink(None, 255, 190).parse_buffer(frame)
     assert (got.get_msgId(), got.version, got.min_version, got.max_version) == (300, 200, 100, 200)
     assert list(got.spec_version_hash) == [0] * 8 and list(got.library_version_hash) == [0] * 8
+
+
+def test_the_heartbeat_cannot_be_slowed_below_1_hz():
+    """TEL_HEARTBEAT_HZ 0 silenced the vehicle: ground stations count it lost after a few missed heartbeats."""
+    with pytest.raises(ValueError, match="at least 1 Hz"):
+        tm.TelemetryRates(heartbeat_hz=0.5)
+    assert tm.TelemetryRates(heartbeat_hz=1.0, sys_status_hz=0.0).heartbeat_hz == 1.0
