@@ -136,9 +136,9 @@ class GroundLink:
         """a set-current accepted this tick: the item and the plan from it (with its references), to load"""
         self._from_plans: dict[_From, Done] = {}
         """plans of the mission from an item, just back from the worker, while the requests waiting for them run"""
-        self._waiting: dict[_From, list[Callable[[State, int], None]]] = {}
-        self._after_plan: dict[tuple[MissionItem, ...], list[Callable[[State, int], None]]] = {}
-        """STARTs that came while their mission was still being planned: asked again when its plan is back"""
+        self._waiting: dict[_From | tuple[MissionItem, ...], list[Callable[[State, int], None]]] = {}
+        """requests waiting for a job on the worker, by its key: each runs again at the tick the job is back (a
+        set-current's or a ranged START's plan from an item, or an upload's plan for the STARTs that came early)"""
         """what to do again, at the tick its plan is back, for each plan of the mission from an item on the worker"""
         self._disarmed_only = disarmed_only(lambda: self.executive.mode is not Mode.DISARMED)
         self.parameters = ParameterServer(store, allow=self._allow, on_change=self._changed)
@@ -205,16 +205,9 @@ class GroundLink:
             raise MissionRefused(f"the planner failed: {done.error!r}")
         return done.result
 
-    def _planned_from(self, done: Done, state: State, time_usec: int) -> None:
-        """A plan of the mission from an item is back: the requests that wait for it run again, now answered."""
-        self._from_plans[done.key] = done
-        for again in self._waiting.pop(done.key, []):
-            again(state, time_usec)
-        del self._from_plans[done.key]
-
-    def _prepared(self, done: Done, now_s: float, state: State, time_usec: int) -> None:
-        """A plan from the worker: the verdict on an upload waiting for it, or the late one on a mission accepted
-        before its plan was done (and then the STARTs that wait for it are answered)."""
+    def _prepared(self, done: Done, now_s: float) -> None:
+        """An upload's plan from the worker: the verdict on an upload waiting for it, or the late one on a mission
+        accepted before its plan was done."""
         items = done.key
         self._planning.pop(items, None)
         if done.error is None:
@@ -234,16 +227,17 @@ class GroundLink:
             else:
                 self._refused[items] = rejection.message
                 self.say(mavlink.MAV_SEVERITY_ERROR, f"{rejection.message}; START is refused")
-        for again in self._after_plan.pop(items, []):
-            again(state, time_usec)
 
     def _verdicts(self, now_s: float, state: State, time_usec: int) -> None:
         """Plans that have finished; and an upload whose plan takes longer than VERDICT_WAIT_S is accepted now."""
         for done in self.background.finished():
             if isinstance(done.key, _From):
-                self._planned_from(done, state, time_usec)
+                self._from_plans[done.key] = done  # for the requests that run again now
             else:
-                self._prepared(done, now_s, state, time_usec)
+                self._prepared(done, now_s)
+            for again in self._waiting.pop(done.key, []):
+                again(state, time_usec)
+            self._from_plans.pop(done.key, None)
         waiting = self.missions.checking
         if waiting is not None and now_s - self._planning.get(waiting, now_s) > VERDICT_WAIT_S:
             self._send_mission(self.missions.conclude(waiting, None, now_s), self._upload_link)
@@ -259,9 +253,9 @@ class GroundLink:
         items = self.missions.mission
         if not (items and items in self._planning and items not in self._refused):
             return False
-        if items not in self._after_plan:
+        if items not in self._waiting:
             self.say(mavlink.MAV_SEVERITY_INFO, "start mission: waiting for the plan")
-        self._after_plan.setdefault(items, []).append(again)
+        self._waiting.setdefault(items, []).append(again)
         return True
 
     def _not_startable(self) -> tuple[int, str] | None:
@@ -420,15 +414,8 @@ class GroundLink:
             self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
             self.say(mavlink.MAV_SEVERITY_INFO, f"{req.event.value}: {self.executive.mode.value} already")
             return
-        if req.event is Event.START and self._repeated_start():
-            self._send([command_ack(msg, mavlink.MAV_RESULT_ACCEPTED)], link)
-            return
-        if req.event is Event.START and self._wait_for_plan(lambda s, t: self._command(msg, link, s, t)):
-            self._send([command_ack(msg, mavlink.MAV_RESULT_IN_PROGRESS)], link)
-            return
-        if req.event is Event.START and (refusal := self._not_startable()) is not None:
-            result, why = refusal
-            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {why}")
+        if req.event is Event.START and \
+                (result := self._start_gate(lambda s, t: self._command(msg, link, s, t))) is not None:
             self._send([command_ack(msg, result)], link)
             return
         if req.message_id is not None:
@@ -450,16 +437,26 @@ class GroundLink:
         if isinstance(wanted, str):
             self.say(mavlink.MAV_SEVERITY_WARNING, wanted)
             return
-        if wanted is Event.START and self._repeated_start():
-            return
-        if wanted is Event.START and self._wait_for_plan(lambda s, t: self._set_mode(msg, s, t)):
-            return
-        if wanted is Event.START and (refusal := self._not_startable()) is not None:
-            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {refusal[1]}")
+        if wanted is Event.START and self._start_gate(lambda s, t: self._set_mode(msg, s, t)) is not None:
             return
         t = self.executive.command(wanted, state, time_usec)
         self._report(t)
         self._made.append(t)
+
+    def _start_gate(self, again: Callable[[State, int], None]) -> int | None:
+        """What a START (a command, or a mode change to AUTO_MISSION) meets before the executive: None to go on,
+        else the MAV_RESULT it is answered with: ACCEPTED when that mission is flown already (nothing changes),
+        IN_PROGRESS while its plan is on the worker (``again`` runs when it is back), or a refusal, said in a
+        STATUSTEXT."""
+        if self._repeated_start():
+            return mavlink.MAV_RESULT_ACCEPTED
+        if self._wait_for_plan(again):
+            return mavlink.MAV_RESULT_IN_PROGRESS
+        refusal = self._not_startable()
+        if refusal is not None:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"start mission refused: {refusal[1]}")
+            return refusal[0]
+        return None
 
     def _repeated_start(self) -> bool:
         """A START while the vehicle flies the very mission a START would fly (a client retrying after a lost

@@ -119,18 +119,13 @@ class Flight:
         return spent
 
 
-def _resting(time_usec: int, pos: np.ndarray, yaw: float) -> State:
-    zero = np.zeros(3)
-    return State(time_usec, np.array(pos, float), zero, np.array([0.0, 0.0, yaw]), zero, zero)
-
-
-def _following(time_usec: int, sample: FlatSample, ground_z: float) -> State:
-    """The state of a vehicle on its reference, standing on the ground where the reference is below it."""
-    pos, vel = np.array(sample.pos, float), np.array(sample.vel, float)
+def _state(time_usec: int, pos, vel, yaw: float, ground_z: float) -> State:
+    """A level vehicle at ``pos`` moving at ``vel``, standing on the ground where ``pos`` is below it."""
+    pos, vel = np.array(pos, float), np.array(vel, float)
     if pos[2] < ground_z:
         pos[2], vel = ground_z, np.zeros(3)
     zero = np.zeros(3)
-    return State(time_usec, pos, vel, np.array([0.0, 0.0, float(sample.yaw)]), zero, zero)
+    return State(time_usec, pos, vel, np.array([0.0, 0.0, yaw]), zero, zero)
 
 
 def dry_run(mission: PlannedMission, settings: FlightSettings, period_usec: int,
@@ -147,7 +142,7 @@ def dry_run(mission: PlannedMission, settings: FlightSettings, period_usec: int,
     events: list[FlightEvent] = []
     phases: list[tuple[float, Trajectory]] = []
     phase = None
-    state = _resting(0, home, home_yaw)
+    state = _state(0, home, np.zeros(3), home_yaw, float(home[2]))
     t_usec = 0
     while True:
         for out in ex.update(state, t_usec):
@@ -169,9 +164,10 @@ def dry_run(mission: PlannedMission, settings: FlightSettings, period_usec: int,
             raise RuntimeError(f"the dry run did not end within {limit_usec * 1e-6:.0f} s of flight")
         t_usec += period_usec
         if ex.phase is None:  # armed, not flying yet: at rest
-            state = _resting(t_usec, state.pos, float(state.euler[2]))
-        else:
-            state = _following(t_usec, ex.at(t_usec * 1e-6).sample, float(home[2]))
+            state = _state(t_usec, state.pos, np.zeros(3), float(state.euler[2]), float(home[2]))
+        else:  # on its reference
+            ref = ex.at(t_usec * 1e-6).sample
+            state = _state(t_usec, ref.pos, ref.vel, float(ref.yaw), float(home[2]))
     duration = t_usec * 1e-6
     return Flight(FlownTrajectory(phases, duration, home, home_yaw), tuple(events), end)
 
