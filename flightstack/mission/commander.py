@@ -15,17 +15,20 @@ Modes::
     LAND      descending until touchdown is detected
     RTL       returning to above home, then descending until touchdown
 
-Events are commands (ARM, DISARM, KILL, TAKEOFF, START, HOLD, LAND, RTL) and conditions the
-executive detects (TAKEOFF_DONE, MISSION_DONE, TOUCHDOWN, SENSOR_LOSS). SENSOR_LOSS
-stops the motors in every mode: without a position the vehicle cannot fly (in SITL the
-failsafe is a motor stop, reported, with a non-zero exit). KILL is the operator's emergency
+Events are commands (ARM, DISARM, KILL, TAKEOFF, START, HOLD, REPOSITION, LAND, RTL) and conditions
+the executive detects (TAKEOFF_DONE, MISSION_DONE, TOUCHDOWN, SENSOR_LOSS: ``CONDITIONS``). REPOSITION
+(MAV_CMD_DO_REPOSITION, MAVSDK's ``goto_location``, QGC's "go to location") holds at a new point: HOLD
+from every flying mode, HOLD too (a new point is not a repeat). SENSOR_LOSS stops the motors in
+every mode: without a position the vehicle cannot fly (in SITL the failsafe is a motor stop,
+reported, with a non-zero exit). KILL is the operator's emergency
 stop (a forced disarm: COMPONENT_ARM_DISARM with 21196, MAVSDK's ``kill()``, QGC's emergency
 stop): the motors stop in every mode, in the air too, as PX4 does.
 
 HOLD in HOLD, LAND in LAND and RTL in RTL are accepted: a client repeats a mode switch whose
 answer it missed, and PX4's Commander accepts a switch to the mode it is in (the executive
-then changes nothing). HOLD in HOLD is also how a reposition (MAV_CMD_DO_REPOSITION) moves the
-hold to a new point.
+then changes nothing).
+
+What the vehicle flies on each of these transitions is the table of ``behaviour.py``, keyed as this one.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ class Event(Enum):
     TAKEOFF = "takeoff"
     START = "start mission"
     HOLD = "hold"
+    REPOSITION = "reposition"
     LAND = "land"
     RTL = "return to launch"
     TAKEOFF_DONE = "takeoff done"
@@ -64,6 +68,9 @@ class Event(Enum):
     SENSOR_LOSS = "sensor loss"
     KILL = "kill"
 
+
+CONDITIONS = frozenset({Event.TAKEOFF_DONE, Event.MISSION_DONE, Event.TOUCHDOWN, Event.SENSOR_LOSS})
+"""the events the vehicle detects; every other event is a command"""
 
 M, E = Mode, Event
 TRANSITIONS = MappingProxyType({
@@ -76,7 +83,7 @@ TRANSITIONS = MappingProxyType({
     (M.TAKEOFF, E.LAND): M.LAND,
     (M.TAKEOFF, E.RTL): M.RTL,
     (M.HOLD, E.START): M.MISSION,
-    (M.HOLD, E.HOLD): M.HOLD,  # the mode it is in: accepted (a client's repeat); a reposition's new target
+    (M.HOLD, E.HOLD): M.HOLD,  # the mode it is in: accepted (a client's repeat)
     (M.HOLD, E.LAND): M.LAND,
     (M.HOLD, E.RTL): M.RTL,
     (M.MISSION, E.START): M.MISSION,  # again, from the (new) current item: MISSION_SET_CURRENT in flight
@@ -91,6 +98,7 @@ TRANSITIONS = MappingProxyType({
     (M.RTL, E.LAND): M.LAND,
     (M.RTL, E.RTL): M.RTL,  # the mode it is in: accepted, nothing changes
     (M.RTL, E.TOUCHDOWN): M.DISARMED,
+    **{(mode, E.REPOSITION): M.HOLD for mode in M if mode.airborne},  # HOLD at the new point
     **{(mode, E.SENSOR_LOSS): M.DISARMED for mode in M},
     **{(mode, E.KILL): M.DISARMED for mode in M},
 })
@@ -113,8 +121,9 @@ def _refusal(mode: Mode, event: Event) -> str:
         return f"already {mode.value}"
     if event in (Event.TAKEOFF, Event.START) and mode is Mode.DISARMED:
         return f"cannot {event.value} while disarmed: arm first"
-    if event in (Event.HOLD, Event.LAND, Event.RTL) and not mode.airborne:
-        return f"cannot {event.value} in {mode.value}: the vehicle is not flying"
+    if event in (Event.HOLD, Event.REPOSITION, Event.LAND, Event.RTL) and not mode.airborne:
+        first = " (take off first)" if event is Event.REPOSITION else ""
+        return f"cannot {event.value} in {mode.value}: the vehicle is not flying{first}"
     if event is Event.TAKEOFF and mode.airborne:
         return f"cannot take off in {mode.value}: the vehicle is flying already"
     return f"{event.value} does not apply in {mode.value}"

@@ -4,7 +4,12 @@ Pure: no I/O and no clock. The vehicle loop calls ``update(state, time_usec)`` o
 tick with the state measured at the sample it answers, and ``command(event, ...)`` for a
 command from the ground station; the pipeline reads the reference at the command's apply
 time through ``at(time_s)``. Modes and transitions are the commander's table
-(``commander.py``); the executive decides what each mode flies.
+(``commander.py``); what the vehicle flies on each of them, and what it then gives itself, is
+the table of ``behaviour.py`` (its ``Move``s and follow-ups), which this executive runs: one
+``_fire`` takes every event, a command or its own follow-up, through both tables, and nothing
+calls back into it. The executive's state is the mode, the pieces left to fly, the items to
+report, the follow-ups due and the mission paused or ending; the moves are its methods, each
+from where the one before ends.
 
 What each mode flies (a phase is a piece of trajectory, or a hold at the last point):
 
@@ -66,20 +71,32 @@ for ``touchdown_s`` while its mean vertical speed over that time stayed below
 noisy). In the air the vehicle follows the descending reference within millimetres.
 
 ``airborne=True`` starts in MISSION at time 0, for a vehicle already hovering at the first
-waypoint (the in-process loop's start, used to compare the two): it holds at the end.
+waypoint (the in-process loop's start, used to compare the two): it holds at the end. Its home
+is on the ground (z = 0) below that waypoint, so that a LAND or RTL commanded then comes down.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 
 import numpy as np
 
 from flightstack.control.pipeline import ReferenceTable
 from flightstack.messages import Reference, State
-from flightstack.mission.commander import Event, Mode, Transition, next_mode
+from flightstack.mission.behaviour import (
+    AIRBORNE_START,
+    AUTOSTART,
+    ENTRIES,
+    Entry,
+    Move,
+    Wait,
+    mission_end,
+    own_landing,
+)
+from flightstack.mission.commander import CONDITIONS, Event, Mode, Transition, next_mode
 from flightstack.mission.items import MissionLimits
 from flightstack.mission.semantics import Hover, PlannedMission, Segment, Waypoint
 from flightstack.trajectory.base import Trajectory
@@ -201,11 +218,32 @@ def single_leg_mission(trajectory: Trajectory, waypoints: np.ndarray) -> Planned
     return PlannedMission(start, (Segment(trajectory, wps[1:]),), None, "hold", None, length)
 
 
+@dataclass
+class _Flying:
+    """The moves of one entry as they are built, each from where the one before ends."""
+
+    event: Event
+    apply_usec: int
+    pos: np.ndarray
+    yaw: float
+    altitude_m: float | None = None
+    """TAKEOFF's altitude [m] world ENU, None: the mission's or ``takeoff_alt_m``"""
+    goto: tuple[np.ndarray | None, float, float | None] | None = None
+    """a reposition's (target, speed, yaw)"""
+    pieces: list[Piece] = field(default_factory=list)
+    targets: list[Waypoint] = field(default_factory=list)
+    """the mission's items to reach before the first piece's"""
+    said: str = ""
+    """what a reposition flies, for its answer"""
+
+
 class FlightExecutive:
     def __init__(self, tables: Callable[[Trajectory], ReferenceTable], period_usec: int,
                  settings: FlightSettings | None = None, *, mission: PlannedMission | None = None,
                  autostart: bool = False, airborne: bool = False):
         """``tables`` makes the references of a trajectory (the pipeline's ``table``)."""
+        if (autostart or airborne) and mission is None:
+            raise ValueError("an autostart or airborne start needs a mission to fly")
         self._tables = tables
         self.period_usec = int(period_usec)
         self.commanded_speed_m_s: float | None = None
@@ -219,7 +257,8 @@ class FlightExecutive:
         self.mode = Mode.DISARMED
         self.phase: Phase | None = None
         self.home: np.ndarray | None = None
-        """where the vehicle armed [m] ENU; the ground is taken to be level at its height"""
+        """where the vehicle armed [m] ENU (an airborne start: on the ground, z = 0, below the mission's start); the
+        ground is taken to be level at its height"""
         self.finished = False
         """autostart: the flight is over (landed and disarmed)"""
         self.prearm: str | None = None
@@ -227,22 +266,26 @@ class FlightExecutive:
         self.mission: PlannedMission | None = None
         self._mission_tables: list[ReferenceTable] = []
         self._pieces: list[Piece] = []
+        """what is left to fly of the current entry's moves"""
         self._targets: list[Waypoint] = []
+        """in MISSION: the items to report reached, in order"""
+        self._then: tuple[Event | Wait, ...] = ()
+        """the current entry's follow-ups, given once its pieces have been flown (``behaviour.ENTRIES``)"""
+        self._waiting: tuple[int, tuple[Event | Wait, ...]] | None = None
+        """follow-ups after a ``Wait``: (the apply time [us] they are due, the follow-ups)"""
         self.flown: PlannedMission | None = None
         """the mission the last START flies (or flew); ``mission`` may have been replaced since"""
-        self._start_after_takeoff = False
         self._ending_seq: int | None = None
         """the seq of the mission's LAND or RTL item while the landing it began is flown"""
         self._home_yaw = 0.0
-        self._hold_until: int | None = None
         self._touchdown_since: tuple[int, float] | None = None
         if mission is not None:
             self.set_mission(mission)
         if airborne:
-            if self.mission is None:
-                raise ValueError("an airborne start needs a mission to fly")
             self.mode = Mode.MISSION
-            self._fly_mission(0, transit=False)
+            start = self.mission.start
+            self.home = np.array([start.pos[0], start.pos[1], 0.0])  # on the ground (z = 0) below: LAND, RTL
+            self._enter(AIRBORNE_START, _Flying(Event.START, 0, start.pos, start.yaw_rad if math.isfinite(start.yaw_rad) else 0.0))
 
     @property
     def settings(self) -> FlightSettings:
@@ -269,7 +312,7 @@ class FlightExecutive:
         START given on the ground flies after its takeoff; None in every other case."""
         if self.mode is Mode.MISSION or self._ending_seq is not None:
             return self.flown
-        if self.mode is Mode.TAKEOFF and self._start_after_takeoff:
+        if self.mode is Mode.TAKEOFF and Event.START in self._then:
             return self.mission
         return None
 
@@ -292,107 +335,13 @@ class FlightExecutive:
             tables = self.mission_tables(mission)
         self._mission_tables = tables
 
-    # --- pieces and phases ----------------------------------------------------------
-    def _whole_periods(self, seconds: float) -> int:
-        return math.ceil(round(seconds * 1e6) / self.period_usec) * self.period_usec
-
-    def _standstill(self, pos, yaw: float) -> Piece:
-        return Piece(StraightMove(pos, pos, 1.0, self.settings.ramp_s, yaw))
-
-    def _begin(self, mode: Mode, pieces: list[Piece], start_usec: int,
-               rest: tuple[np.ndarray, float] | None = None) -> None:
-        """Fly ``pieces`` in ``mode`` from ``start_usec``; with nothing to fly, rest where the reference is (or
-        at ``rest``, else at home)."""
-        if not pieces:
-            if rest is None:
-                here = self._here(start_usec).sample if self.phase is not None else None
-                rest = (here.pos, float(here.yaw)) if here is not None else (self.home, self._home_yaw)
-            pieces = [self._standstill(*rest)]
-        self._pieces, self._touchdown_since = list(pieces), None
-        if mode is not Mode.MISSION:
-            self._targets = []
-        self._next_piece(mode, start_usec)
-
-    def _next_piece(self, mode: Mode, start_usec: int) -> None:
-        piece = self._pieces.pop(0)
-        if piece.trajectory is None:  # hold where the last piece ended
-            last = self.phase
-            self.phase = Phase(mode, last.start_usec, start_usec + self._whole_periods(piece.hold_s), last.table)
-        else:
-            table = piece.table if piece.table is not None else self._tables(piece.trajectory)
-            self.phase = Phase(mode, start_usec, start_usec + self._whole_periods(piece.trajectory.duration), table)
-        if mode is Mode.MISSION:  # a waypoint not reached yet stays the next one to reach
-            self._targets += piece.reached
-
-    def _here(self, apply_usec: int) -> Reference:
-        return self.at(apply_usec * 1e-6)
-
-    def _stop(self, apply_usec: int) -> tuple[list[Piece], np.ndarray, float]:
-        """A brake to rest if the reference moves: (pieces, where it stops, yaw)."""
-        ref = self._here(apply_usec).sample
-        pos, yaw = np.asarray(ref.pos, float), float(ref.yaw)
-        if np.linalg.norm(ref.vel) < AT_REST_M_S:
-            return [], pos, yaw
-        stop = Stop(ref.pos, ref.vel, ref.acc, ref.jerk, yaw)
-        return [Piece(stop)], stop.end, yaw
-
-    def _move(self, start, end, speed: float, yaw0: float, yaw1: float | None = None) -> list[Piece]:
-        if np.linalg.norm(np.asarray(end) - np.asarray(start)) < SAME_POINT_M and yaw1 in (None, yaw0):
-            return []
-        ramp_s = max(self.settings.ramp_s, RAMP_PEAK * speed / MOVE_ACCEL_MAX_M_S2)
-        return [Piece(StraightMove(start, end, speed, ramp_s, yaw0, yaw1))]
-
-    def _landing(self, here: np.ndarray, yaw: float) -> list[Piece]:
-        s, home = self.settings, self.home
-        slow = home[2] + s.slow_alt_m
-        pieces = []
-        if here[2] > slow + SAME_POINT_M:
-            pieces += self._move(here, [here[0], here[1], slow], s.descent_speed_m_s, yaw)
-            here = np.array([here[0], here[1], slow])
-        pieces.append(Piece(StraightMove(here, [here[0], here[1], home[2] - BELOW_GROUND_M], s.land_speed_m_s,
-                                         s.ramp_s, yaw)))
-        return pieces
-
-    def _fly_mission(self, apply_usec: int, transit: bool = True) -> None:
-        m, s = self.mission, self.settings
-        self.flown = m  # a mission uploaded meanwhile is the next START's, not this flight's
-        pieces: list[Piece] = []
-        start_yaw = m.start.yaw_rad
-        if transit:  # from where the reference stops (it moves when the mission restarts mid-flight)
-            pieces, here, yaw = self._stop(apply_usec)
-            start_yaw = start_yaw if math.isfinite(start_yaw) else yaw
-            pieces += [Piece(p.trajectory, reached=(m.start,))
-                       for p in self._move(here, m.start.pos, s.transit_speed_m_s, yaw, start_yaw)]
-        self._targets = [] if any(p.reached for p in pieces) else [m.start]
-        rest = (m.start.pos, start_yaw if math.isfinite(start_yaw) else 0.0)
-        tables = iter(self._mission_tables)
-        for step in m.steps:
-            if isinstance(step, Hover):
-                if not pieces:  # something to hold after: a standstill at the start
-                    pieces.append(self._standstill(*rest))
-                pieces.append(Piece(hold_s=step.hold_s, reached=step.waypoints))
-            else:
-                pieces.append(Piece(step.trajectory, next(tables), reached=step.waypoints))
-        self._begin(Mode.MISSION, pieces, apply_usec, rest)  # a mission of one point, where the vehicle is: rest
-
-    def _takeoff(self, apply_usec: int, altitude_m: float | None) -> None:
-        s, home = self.settings, self.home
-        if altitude_m is None and not self._start_after_takeoff:
-            altitude_m = home[2] + s.takeoff_alt_m
-        if altitude_m is None and self.mission is not None:
-            altitude_m = (self.mission.takeoff_alt_m if self.mission.takeoff_alt_m is not None
-                          else float(self.mission.start.pos[2]))
-        alt = max(altitude_m if altitude_m is not None else 0.0, home[2] + s.takeoff_alt_min_m)
-        self._begin(Mode.TAKEOFF, self._move(home, [home[0], home[1], alt], s.climb_speed_m_s, self._home_yaw),
-                    apply_usec)
-
     # --- commands -------------------------------------------------------------------
     def command(self, event: Event, state: State, time_usec: int, altitude_m: float | None = None) -> Transition:
         """A command (ARM, DISARM, KILL, TAKEOFF, START, HOLD, LAND, RTL) at the tick answering ``time_usec``.
 
         ``altitude_m``: TAKEOFF's altitude [m] world ENU z (None: the mission's). A refusal leaves everything as
         it was and says why; so does a HOLD, LAND or RTL in the mode it names (accepted: a client's repeat)."""
-        return self._command(event, state, time_usec, altitude_m)
+        return self._fire(event, state, time_usec, altitude_m=altitude_m)
 
     def reposition(self, state: State, time_usec: int, target_m: np.ndarray | None = None,
                    speed_m_s: float | None = None, yaw_rad: float | None = None) -> Transition:
@@ -403,13 +352,13 @@ class FlightExecutive:
 
         Accepted in every flying mode, HOLD too (a new target, from where the reference stops); refused, with
         nothing changed, on the ground, and for a target or a speed outside ``limits``."""
-        refusal = self._reposition_refusal(target_m, speed_m_s, yaw_rad)
+        refusal = self._reposition_refusal(target_m, speed_m_s, yaw_rad) if self.mode.airborne else None
         if refusal is not None:
             return Transition(self.mode, False, refusal)
         target = None if target_m is None else np.asarray(target_m, float)
         yaw = None if yaw_rad is None or math.isnan(yaw_rad) else float(yaw_rad)
         speed = self.settings.mission_speed_m_s if speed_m_s is None else float(speed_m_s)
-        return self._command(Event.HOLD, state, time_usec, goto=(target, speed, yaw))
+        return self._fire(Event.REPOSITION, state, time_usec, goto=(target, speed, yaw))
 
     def set_speed(self, speed_m_s: float | None) -> Transition:
         """MAV_CMD_DO_CHANGE_SPEED as a command: ``speed_m_s`` [m/s] becomes the mission and transit speed of
@@ -427,8 +376,6 @@ class FlightExecutive:
 
     def _reposition_refusal(self, target_m, speed_m_s: float | None, yaw_rad: float | None) -> str | None:
         lim = self.limits
-        if not self.mode.airborne:
-            return f"cannot reposition in {self.mode.value}: the vehicle is not flying (take off first)"
         if speed_m_s is not None and not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= lim.max_speed_m_s):
             return f"cannot reposition at {speed_m_s:g} m/s: the speed must lie in (0, {lim.max_speed_m_s:g}] m/s"
         if yaw_rad is not None and math.isinf(yaw_rad):
@@ -439,7 +386,7 @@ class FlightExecutive:
         if target.shape != (3,) or np.any(np.isinf(target)) or np.isnan(target[0]) != np.isnan(target[1]):
             return ("cannot reposition: the target must be 3 finite coordinates [m] ENU "
                     "(NaN: where the vehicle stops, x and y together)")
-        home = self.home if self.home is not None else np.zeros(3)
+        home = self.home
         above = float(target[2] - home[2])
         if math.isfinite(above) and not lim.altitude_min_m <= above <= lim.altitude_max_m:
             return (f"cannot reposition to {above:.1f} m above home: the target must lie "
@@ -449,10 +396,11 @@ class FlightExecutive:
             return f"cannot reposition {distance:.0f} m from home: more than the {lim.max_distance_m:g} m allowed"
         return None
 
-    def _command(self, event: Event, state: State, time_usec: int, altitude_m: float | None = None,
-                 goto: tuple[np.ndarray | None, float, float | None] | None = None) -> Transition:
-        """``command``, and with ``goto`` (target, speed, yaw) a HOLD at a target: ``reposition``."""
-        apply_usec = time_usec + self.period_usec
+    def _fire(self, event: Event, state: State, time_usec: int, altitude_m: float | None = None,
+              goto: tuple[np.ndarray | None, float, float | None] | None = None) -> Transition:
+        """``event`` at the tick answering ``time_usec``: the commander's transition, then its row of
+        ``behaviour.ENTRIES``. Commands and the executive's own follow-ups alike come here, and nothing here calls
+        back into it."""
         if event is Event.ARM and self.mode is Mode.DISARMED:
             self.prearm = prearm_failure(state, self.settings)
             if self.prearm is not None:
@@ -462,44 +410,40 @@ class FlightExecutive:
         t = next_mode(self.mode, event)
         if not t.accepted:
             return t
-        if t.mode is self.mode and event in (Event.HOLD, Event.LAND, Event.RTL) and goto is None:
+        entry = ENTRIES[(self.mode, event)]
+        if t.mode is self.mode is not Mode.DISARMED and not entry.moves:
             return t  # the mode it is in already: PX4's Commander accepts the switch, and nothing changes
-        before, interrupted = self.mode, self._next_item()
+        if event not in CONDITIONS:  # a command takes over the mission being executed, even its own landing
+            interrupted = self._next_item()
+            self._ending_seq = None
+            self.paused_at_seq = None if event is Event.START else (
+                interrupted if interrupted is not None else self.paused_at_seq)
         self.mode = t.mode
-        self._ending_seq = None  # a command takes over the mission's own landing
-        if event is Event.START:
-            self.paused_at_seq = None
-        elif interrupted is not None:
-            self.paused_at_seq = interrupted
+        if self.mode is not Mode.MISSION:
+            self._targets = []
         if event is Event.ARM:
             self.home, self._home_yaw, self.finished = np.array(state.pos, float), float(state.euler[2]), False
         elif self.mode is Mode.DISARMED:
             self._end_flight()
-        elif self.mode is Mode.TAKEOFF:
-            self._start_after_takeoff = event is Event.START
-            self._takeoff(apply_usec, altitude_m)
-        elif self.mode is Mode.MISSION:
-            self._fly_mission(apply_usec)
-        elif self.mode in (Mode.HOLD, Mode.LAND, Mode.RTL):
-            pieces, here, yaw = self._stop(apply_usec)
-            if goto is not None:  # a reposition: on from where the reference stops
-                target, speed, yaw_end = goto
-                end = here if target is None else np.where(np.isnan(target), here, target)
-                pieces += self._move(here, end, speed, yaw, yaw_end)
-                where = "where it stops" if target is None else \
-                    f"to ({end[0]:.2f}, {end[1]:.2f}, {end[2]:.2f}) m at {speed:g} m/s"
-                t = Transition(t.mode, True, f"reposition: {before.value} -> {t.mode.value}, {where}")
-            elif self.mode is Mode.LAND:
-                pieces += self._landing(here, yaw)
-            elif self.mode is Mode.RTL:
-                top = max(here[2], self.home[2] + self.settings.rtl_alt_m)
-                pieces += self._move(here, [here[0], here[1], top], self.settings.climb_speed_m_s, yaw)
-                above = np.array([self.home[0], self.home[1], top])
-                pieces += self._move([here[0], here[1], top], above, self.settings.transit_speed_m_s, yaw)
-                pieces += self._landing(above, yaw)
-            self._begin(self.mode, pieces, apply_usec)
-            self._hold_until = None
+        elif entry.moves:
+            here = self._here(time_usec + self.period_usec).sample if self.phase is not None else None
+            pos, yaw = (np.asarray(here.pos, float), float(here.yaw)) if here is not None else (self.home,
+                                                                                             self._home_yaw)
+            flying = _Flying(event, time_usec + self.period_usec, pos, yaw, altitude_m, goto)
+            self._enter(entry, flying)
+            if flying.said:
+                return Transition(t.mode, True, f"{t.reason}, {flying.said}")
         return t
+
+    def _enter(self, entry: Entry, flying: _Flying) -> None:
+        """Fly ``entry``'s moves from ``flying``'s point, then its follow-ups; with nothing to fly, rest where the
+        moves end."""
+        for move in entry.moves:
+            self._MOVES[move](self, flying)
+        self._targets = flying.targets
+        self._then = mission_end(self.flown.end, self.autostart) if entry.then is None else entry.then
+        self._waiting = None
+        self._begin(self.mode, flying.pieces or [self._standstill(flying.pos, flying.yaw)], flying.apply_usec)
 
     def _next_item(self) -> int | None:
         """The item the mission being executed flies to (the first not reached yet); None when none is executed."""
@@ -513,40 +457,162 @@ class FlightExecutive:
         return upcoming if upcoming is not None else self.flown.end_seq
 
     def _end_flight(self) -> None:
-        """Disarmed: nothing to fly; a paused mission and a commanded speed end with the flight."""
+        """Disarmed: nothing to fly; a paused mission, the follow-ups and a commanded speed end with the flight."""
         self.phase, self.paused_at_seq, self.commanded_speed_m_s = None, None, None
+        self._pieces, self._then, self._waiting = [], (), None
         self.settings = self._configured
+
+    # --- the moves (``behaviour.Move``), each from where the one before ends ----------------
+    def _brake(self, f: _Flying) -> None:
+        ref = self._here(f.apply_usec).sample
+        if np.linalg.norm(ref.vel) >= AT_REST_M_S:
+            stop = Stop(ref.pos, ref.vel, ref.acc, ref.jerk, f.yaw)
+            f.pieces.append(Piece(stop))
+            f.pos = stop.end
+
+    def _climb(self, f: _Flying) -> None:
+        s, home, altitude_m = self.settings, self.home, f.altitude_m
+        if altitude_m is None and f.event is not Event.START:
+            altitude_m = home[2] + s.takeoff_alt_m
+        if altitude_m is None:
+            altitude_m = (self.mission.takeoff_alt_m if self.mission.takeoff_alt_m is not None
+                          else float(self.mission.start.pos[2]))
+        top = np.array([home[0], home[1], max(altitude_m, home[2] + s.takeoff_alt_min_m)])
+        self._fly_to(f, top, s.climb_speed_m_s, start=home)
+
+    def _transit(self, f: _Flying) -> None:
+        start = self.mission.start
+        yaw = start.yaw_rad if math.isfinite(start.yaw_rad) else f.yaw
+        transit = self._move(f.pos, start.pos, self.settings.transit_speed_m_s, f.yaw, yaw)
+        f.pieces += [Piece(p.trajectory, reached=(start,)) for p in transit]
+        f.targets = [] if transit else [start]  # already there: the start is reached as soon as the vehicle is
+        f.pos, f.yaw = start.pos, yaw
+
+    def _fly_mission(self, f: _Flying) -> None:
+        self.flown = self.mission  # a mission uploaded meanwhile is the next START's, not this flight's
+        tables = iter(self._mission_tables)
+        for step in self.flown.steps:
+            if isinstance(step, Hover):
+                if not f.pieces:  # something to hold after: a standstill at the start
+                    f.pieces.append(self._standstill(f.pos, f.yaw))
+                f.pieces.append(Piece(hold_s=step.hold_s, reached=step.waypoints))
+            else:
+                f.pieces.append(Piece(step.trajectory, next(tables), reached=step.waypoints))
+
+    def _go_to(self, f: _Flying) -> None:
+        target, speed, yaw = f.goto
+        end = f.pos if target is None else np.where(np.isnan(target), f.pos, target)
+        self._fly_to(f, end, speed, yaw)
+        f.said = "where it stops" if target is None else \
+            f"to ({end[0]:.2f}, {end[1]:.2f}, {end[2]:.2f}) m at {speed:g} m/s"
+
+    def _rtl_climb(self, f: _Flying) -> None:
+        top = np.array([f.pos[0], f.pos[1], max(f.pos[2], self.home[2] + self.settings.rtl_alt_m)])
+        self._fly_to(f, top, self.settings.climb_speed_m_s)
+        f.pos = top
+
+    def _return(self, f: _Flying) -> None:
+        above = np.array([self.home[0], self.home[1], f.pos[2]])
+        self._fly_to(f, above, self.settings.transit_speed_m_s)
+        f.pos = above
+
+    def _descend(self, f: _Flying) -> None:
+        slow = self.home[2] + self.settings.slow_alt_m
+        if f.pos[2] > slow + SAME_POINT_M:
+            self._fly_to(f, np.array([f.pos[0], f.pos[1], slow]), self.settings.descent_speed_m_s)
+
+    def _final_descent(self, f: _Flying) -> None:
+        s = self.settings
+        end = [f.pos[0], f.pos[1], self.home[2] - BELOW_GROUND_M]
+        f.pieces.append(Piece(StraightMove(f.pos, end, s.land_speed_m_s, s.ramp_s, f.yaw)))
+
+    _MOVES: Mapping[Move, Callable[[FlightExecutive, _Flying], None]] = MappingProxyType({
+        Move.BRAKE: _brake, Move.CLIMB: _climb, Move.TRANSIT: _transit, Move.MISSION: _fly_mission,
+        Move.GO_TO: _go_to, Move.RTL_CLIMB: _rtl_climb, Move.RETURN: _return, Move.DESCEND: _descend,
+        Move.FINAL_DESCENT: _final_descent,
+    })
+
+    def _fly_to(self, f: _Flying, end: np.ndarray, speed: float, yaw_end: float | None = None,
+                start: np.ndarray | None = None) -> None:
+        """A straight move from ``start`` (default where the moves are) to ``end``; where the moves are is then its
+        end, unless it was too short to fly."""
+        moves = self._move(f.pos if start is None else start, end, speed, f.yaw, yaw_end)
+        if moves:
+            f.pieces += moves
+            f.pos, f.yaw = np.asarray(end, float), f.yaw if yaw_end is None else yaw_end
+
+    # --- pieces and phases ----------------------------------------------------------
+    def _whole_periods(self, seconds: float) -> int:
+        return math.ceil(round(seconds * 1e6) / self.period_usec) * self.period_usec
+
+    def _standstill(self, pos, yaw: float) -> Piece:
+        return Piece(StraightMove(pos, pos, 1.0, self.settings.ramp_s, yaw))
+
+    def _begin(self, mode: Mode, pieces: list[Piece], start_usec: int) -> None:
+        self._pieces, self._touchdown_since = list(pieces), None
+        self._next_piece(mode, start_usec)
+
+    def _next_piece(self, mode: Mode, start_usec: int) -> None:
+        piece = self._pieces.pop(0)
+        if piece.trajectory is None:  # hold where the last piece ended
+            last = self.phase
+            self.phase = Phase(mode, last.start_usec, start_usec + self._whole_periods(piece.hold_s), last.table)
+        else:
+            table = piece.table if piece.table is not None else self._tables(piece.trajectory)
+            self.phase = Phase(mode, start_usec, start_usec + self._whole_periods(piece.trajectory.duration), table)
+        if mode is Mode.MISSION:  # a waypoint not reached yet stays the next one to reach
+            self._targets += piece.reached
+
+    def _here(self, apply_usec: int) -> Reference:
+        return self.at(apply_usec * 1e-6)
+
+    def _move(self, start, end, speed: float, yaw0: float, yaw1: float | None = None) -> list[Piece]:
+        if np.linalg.norm(np.asarray(end) - np.asarray(start)) < SAME_POINT_M and yaw1 in (None, yaw0):
+            return []
+        ramp_s = max(self.settings.ramp_s, RAMP_PEAK * speed / MOVE_ACCEL_MAX_M_S2)
+        return [Piece(StraightMove(start, end, speed, ramp_s, yaw0, yaw1))]
 
     # --- the automatic transitions ----------------------------------------------------
     def update(self, state: State, time_usec: int) -> list[Transition | Reached]:
         """The automatic transitions and reached waypoints at the tick answering the sample at ``time_usec``."""
         apply_usec = time_usec + self.period_usec
         done: list[Transition | Reached] = []
-        if self.autostart and not self.finished:
-            if self.mode is Mode.DISARMED:
-                t = self.command(Event.ARM, state, time_usec)
-                if t.accepted:
-                    done.append(t)
-            if self.mode is Mode.ARMED:
-                done.append(self.command(Event.START, state, time_usec))
-                return done
+        while self.autostart and not self.finished and self.mode in AUTOSTART:
+            t = self._fire(AUTOSTART[self.mode], state, time_usec)
+            if not t.accepted:
+                break  # the pre-arm checks have not passed yet (``prearm`` says why): again on the next tick
+            done.append(t)
         if self.mode is Mode.MISSION:
             done += self._reached(state, time_usec)
         if self.phase is not None and apply_usec >= self.phase.end_usec:
-            done += self._phase_ended(state, time_usec)
+            if self._pieces:
+                self._next_piece(self.mode, self.phase.end_usec)
+            elif self._then:
+                then, self._then = self._then, ()
+                done += self._follow(then, state, time_usec)
+            elif self._waiting is not None and apply_usec >= self._waiting[0]:
+                then, self._waiting = self._waiting[1], None
+                done += self._follow(then, state, time_usec)
         if self.mode in (Mode.LAND, Mode.RTL) and self._touched_down(state):
             if self._ending_seq is not None:  # the mission's LAND or RTL item is done
                 done.append(Reached(self._ending_seq, time_usec))
-                self._ending_seq = None
-            done.append(self._apply(Event.TOUCHDOWN))
-            self._end_flight()
+            done.append(self._fire(Event.TOUCHDOWN, state, time_usec))
+            self._ending_seq = None
             self.finished = True
         return done
 
-    def _apply(self, event: Event) -> Transition:
-        t = next_mode(self.mode, event)
-        self.mode = t.mode
-        return t
+    def _follow(self, then: tuple[Event | Wait, ...], state: State, time_usec: int) -> list[Transition]:
+        """Give the follow-ups ``then`` in order, up to a ``Wait`` (the rest is due after it)."""
+        done = []
+        for k, step in enumerate(then):
+            if isinstance(step, Wait):
+                due = time_usec + self.period_usec + self._whole_periods(getattr(self.settings, step.setting))
+                self._waiting = (due, then[k + 1:])
+                break
+            done.append(self._fire(step, state, time_usec))
+            if own_landing(then, k):
+                self._ending_seq = self.flown.end_seq
+        return done
 
     def _reached(self, state: State, time_usec: int) -> list[Reached]:
         out = []
@@ -556,35 +622,6 @@ class FlightExecutive:
             if target.seq != self.flown.end_seq:
                 out.append(Reached(target.seq, time_usec, target.jump_to_seq))
         return out
-
-    def _phase_ended(self, state: State, time_usec: int) -> list[Transition]:
-        apply_usec = time_usec + self.period_usec
-        if self._pieces:
-            self._next_piece(self.mode, self.phase.end_usec)
-            return []
-        if self.mode in (Mode.LAND, Mode.RTL):
-            return []  # the descent's end rests below the ground: the touchdown ends it
-        done: list[Transition] = []
-        if self.mode is Mode.TAKEOFF:
-            done.append(self._apply(Event.TAKEOFF_DONE))
-            if self._start_after_takeoff:
-                self._start_after_takeoff = False
-                done.append(self.command(Event.START, state, time_usec))
-        elif self.mode is Mode.MISSION and self.flown.end == "loiter":
-            pass  # NAV_LOITER_UNLIM: it hovers there, in MISSION, until a command takes over
-        elif self.mode is Mode.MISSION:
-            self._targets = []
-            done.append(self._apply(Event.MISSION_DONE))
-            end = self.flown.end
-            if end in ("land", "rtl"):
-                done.append(self.command(Event.LAND if end == "land" else Event.RTL, state, time_usec))
-                self._ending_seq = self.flown.end_seq
-            elif self.autostart:
-                self._hold_until = apply_usec + self._whole_periods(self.settings.settle_s)
-        elif (self.mode is Mode.HOLD and self.autostart and self.home is not None and self._hold_until is not None
-              and apply_usec >= self._hold_until):
-            done.append(self.command(Event.LAND, state, time_usec))
-        return done
 
     def _touched_down(self, state: State) -> bool:
         s = self.settings

@@ -16,6 +16,7 @@ EXPECTED = {  # the flight rules, written out here from docs/running.md, not rea
     (MI, Event.START): MI, (MI, Event.MISSION_DONE): H, (MI, Event.HOLD): H, (MI, Event.LAND): L, (MI, Event.RTL): R,
     (L, Event.HOLD): H, (L, Event.LAND): L, (L, Event.TOUCHDOWN): D,
     (R, Event.HOLD): H, (R, Event.LAND): L, (R, Event.RTL): R, (R, Event.TOUCHDOWN): D,
+    **{(mode, Event.REPOSITION): H for mode in (T, H, MI, L, R)},  # a hold at a new point, from every flying mode
     **{(mode, Event.SENSOR_LOSS): D for mode in Mode},  # motors stopped, whatever the mode
     **{(mode, Event.KILL): D for mode in Mode},  # the operator's emergency stop, whatever the mode
 }
@@ -76,8 +77,8 @@ def test_a_switch_to_the_mode_the_vehicle_is_in_is_accepted(mode, event):
     assert t.accepted and t.mode is mode
 
 
-def test_hold_land_and_rtl_are_refused_on_the_ground_as_not_flying():
+def test_hold_reposition_land_and_rtl_are_refused_on_the_ground_as_not_flying():
     for mode in (Mode.DISARMED, Mode.ARMED):
-        for event in (Event.HOLD, Event.LAND, Event.RTL):
+        for event in (Event.HOLD, Event.REPOSITION, Event.LAND, Event.RTL):
             t = next_mode(mode, event)
             assert not t.accepted and t.mode is mode and "not flying" in t.reason
