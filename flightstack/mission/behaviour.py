@@ -106,7 +106,8 @@ AUTOSTART_MISSION_ENDS = MappingProxyType({**MISSION_ENDS, "hold": (E.MISSION_DO
 """autostart: a mission that ends hovering hovers ``settle_s``, then lands"""
 
 AIRBORNE_START = Entry((Move.TRANSIT, Move.MISSION), None)
-"""an airborne start (``FlightExecutive(airborne=True)``): already at rest at the mission's start, in MISSION"""
+"""an airborne start (``FlightExecutive(airborne=True)``): already at rest at the mission's start, in MISSION; its
+mission ends as without autostart (``mission_end(end, False)``): it hovers there"""
 
 
 def mission_end(end: str, autostart: bool) -> tuple[Event | Wait, ...]:

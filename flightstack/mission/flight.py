@@ -71,8 +71,9 @@ for ``touchdown_s`` while its mean vertical speed over that time stayed below
 noisy). In the air the vehicle follows the descending reference within millimetres.
 
 ``airborne=True`` starts in MISSION at time 0, for a vehicle already hovering at the first
-waypoint (the in-process loop's start, used to compare the two): it holds at the end. Its home
-is on the ground (z = 0) below that waypoint, so that a LAND or RTL commanded then comes down.
+waypoint (the in-process loop's start, used to compare the two): it holds at the end, with
+``autostart`` too (it does not land: the run's duration ends it). Its home is on the ground (z = 0)
+below that waypoint, so that a LAND or RTL commanded then comes down.
 """
 
 from __future__ import annotations
@@ -285,7 +286,9 @@ class FlightExecutive:
             self.mode = Mode.MISSION
             start = self.mission.start
             self.home = np.array([start.pos[0], start.pos[1], 0.0])  # on the ground (z = 0) below: LAND, RTL
-            self._enter(AIRBORNE_START, _Flying(Event.START, 0, start.pos, start.yaw_rad if math.isfinite(start.yaw_rad) else 0.0))
+            # it hovers at the end, with autostart too: it stands for the in-process loop's flight, which ends so
+            self._enter(AIRBORNE_START, _Flying(Event.START, 0, start.pos, start.yaw_rad if math.isfinite(start.yaw_rad)
+                                                else 0.0), autostart=False)
 
     @property
     def settings(self) -> FlightSettings:
@@ -435,13 +438,14 @@ class FlightExecutive:
                 return Transition(t.mode, True, f"{t.reason}, {flying.said}")
         return t
 
-    def _enter(self, entry: Entry, flying: _Flying) -> None:
-        """Fly ``entry``'s moves from ``flying``'s point, then its follow-ups; with nothing to fly, rest where the
-        moves end."""
+    def _enter(self, entry: Entry, flying: _Flying, autostart: bool | None = None) -> None:
+        """Fly ``entry``'s moves from ``flying``'s point, then its follow-ups (a mission's end as with ``autostart``,
+        default the executive's); with nothing to fly, rest where the moves end."""
         for move in entry.moves:
             self._MOVES[move](self, flying)
         self._targets = flying.targets
-        self._then = mission_end(self.flown.end, self.autostart) if entry.then is None else entry.then
+        autostart = self.autostart if autostart is None else autostart
+        self._then = mission_end(self.flown.end, autostart) if entry.then is None else entry.then
         self._waiting = None
         self._begin(self.mode, flying.pieces or [self._standstill(flying.pos, flying.yaw)], flying.apply_usec)
 

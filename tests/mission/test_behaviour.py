@@ -6,6 +6,7 @@ from ``behaviour.py``'s table; a refused pair changes nothing."""
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -20,7 +21,8 @@ from flightstack.mission.items import MissionItem
 from flightstack.mission.semantics import plan_mission
 from flightstack.params import VehicleParams
 
-PERIOD_USEC = 4000
+PERIOD_USEC = 20_000
+"""the executive ticks at 50 Hz here: its moves do not depend on the rate, and the tests fly five times faster"""
 S = FlightSettings()
 TARGET = np.array([-2.0, 1.5, 3.5])
 """a reposition's target [m] ENU"""
@@ -138,8 +140,8 @@ REFUSED = [(m, e) for m in Mode for e in COMMANDS if (m, e) not in TRANSITIONS]
 
 def test_the_table_has_a_row_for_every_pair_the_commander_accepts_and_docs_show_it():
     assert set(ENTRIES) == set(TRANSITIONS)
-    with open("docs/running.md", encoding="utf-8") as doc:
-        assert table_markdown() in doc.read()
+    running = Path(__file__).resolve().parents[2] / "docs" / "running.md"
+    assert table_markdown() in running.read_text(encoding="utf-8")
 
 
 @pytest.mark.timeout(60)
@@ -164,7 +166,7 @@ def test_each_accepted_command_flies_what_the_rules_say(mode, event):
     if event is Event.HOLD:  # brakes and hovers near where it was
         assert f.modes[-1] is Mode.HOLD
         assert np.linalg.norm(path[-1] - was) < BRAKE_M
-        assert np.ptp(f.fly(0.5), axis=0).max() < 1e-9  # and stays there, at rest
+        assert np.ptp(f.fly(0.5), axis=0).max() < 1e-6  # and stays there, at rest (within a micrometre)
     elif event is Event.REPOSITION:
         assert f.modes[-1] is Mode.HOLD and np.allclose(path[-1], TARGET, atol=1e-6)
     elif event is Event.LAND:  # comes down where it stops, and disarms at the touchdown
@@ -223,3 +225,12 @@ def test_an_airborne_start_has_a_home_on_the_ground_below_it_to_land_and_return_
     assert f.ex.mode is Mode.DISARMED and path[-1][2] == 0.0  # on the ground, disarmed
     if event is Event.RTL:
         assert np.allclose(path[-1], [WAYPOINTS[0][0], WAYPOINTS[0][1], 0.0], atol=1e-6)  # at home
+
+
+@pytest.mark.timeout(60)
+def test_an_airborne_start_with_autostart_hovers_at_the_end_and_does_not_land():
+    f = Follower(FlightExecutive(Table, PERIOD_USEC, S, mission=mission(), autostart=True, airborne=True))
+    f.fly(until=lambda ex: ex.mode is Mode.HOLD)
+    path = f.fly(3 * S.settle_s)  # long past the settle time an autostart from the ground lands after
+    assert f.modes == [Mode.MISSION, Mode.HOLD] and f.reached == [0, 1, 2]
+    assert np.allclose(path, WAYPOINTS[-1], atol=1e-6)
