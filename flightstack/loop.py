@@ -9,6 +9,12 @@ sample's ``time_usec`` goes back. What to fly is the flight executive's
 the mission, hovers and lands, and the run ends at touchdown. The vehicle announces itself with HEARTBEATs until the
 first sensors arrive, and ends with a HEARTBEAT in MAV_STATE_POWEROFF.
 
+Against a sitl on the wall clock (``sitl serve --realtime``) the same loop answers each
+sample as it arrives, as PX4 runs its controllers on the IMU's data: the answer is on its
+way within the tick's compute time, so it takes effect at the sitl's next tick. Should
+the vehicle fall behind, it answers the newest sample that has arrived (the older ones
+are dropped and counted in ``dropped``), never a backlog.
+
 **Real time** (``realtime=True``): the vehicle ticks on its own monotonic clock at the
 loop rate on absolute deadlines (``flightstack/scheduler.py``). At each tick it takes the
 newest complete sample that has arrived (older ones are dropped and counted) and answers
@@ -43,6 +49,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.control.pipeline import StageTimes
 from flightstack.estimation.direct import state_from_measurement
+from flightstack.histogram import LogHistogram
 from flightstack.link.ground import GroundLink
 from flightstack.link.hil import actuator_message, battery_status, encode, gps_fix, new_link, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
@@ -82,6 +89,20 @@ class RunSummary:
     services, ``link/ground.py``) on every tick"""
 
 
+class _Rms:
+    """The root mean square of the tracking errors [m] in fixed memory; NaN before the first."""
+
+    def __init__(self):
+        self.count, self._sum_sq, self.last = 0, 0.0, math.nan
+
+    def add(self, error_m: float) -> None:
+        self.count, self._sum_sq, self.last = self.count + 1, self._sum_sq + error_m * error_m, error_m
+
+    @property
+    def value(self) -> float:
+        return math.sqrt(self._sum_sq / self.count) if self.count else math.nan
+
+
 class HilInbox:
     """The sitl's messages as they arrive: the GPS fixes and battery readings kept until the next tick takes them,
     HIL_SENSOR and ODOMETRY collected by ``time_usec`` into samples."""
@@ -106,7 +127,8 @@ class HilInbox:
         pair[kind] = msg
         if len(pair) < 2:
             return None
-        del self.pending[msg.time_usec]
+        for t in [t for t in self.pending if t <= msg.time_usec]:  # this pair, and halves that never completed
+            del self.pending[t]
         return sensor_data(pair["HIL_SENSOR"], pair["ODOMETRY"])
 
     def extras(self, time_usec: int) -> tuple[GpsFix | None, BatteryStatus | None]:
@@ -173,7 +195,8 @@ class VehicleLoop:
                   f"(up to {self.startup_timeout_s:g} s, --startup-timeout)", file=sys.stderr, flush=True)
 
     def _next_sample(self, deadline: float, pending: HilInbox):
-        """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None."""
+        """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None; if newer ones have arrived
+        meanwhile (a vehicle behind a sitl on the wall clock), the newest, the older ones dropped and counted."""
         while time.monotonic() < deadline:
             self.sock.settimeout(max(min(deadline - time.monotonic(), 0.5), 1e-4))
             try:
@@ -186,7 +209,12 @@ class VehicleLoop:
             for msg in self.mav.parse_buffer(data) or []:
                 sample = pending.take(msg)
                 if sample is not None:
-                    self._decode_ns = time.perf_counter_ns() - t0
+                    decode_ns = time.perf_counter_ns() - t0
+                    newer = self._newest_sample(pending)
+                    if newer is not None:
+                        self.dropped += 1
+                        sample = newer
+                    self._decode_ns += decode_ns
                     return sample
         return None
 
@@ -223,7 +251,7 @@ class VehicleLoop:
     def run(self) -> RunSummary:
         p = self.vehicle.pipeline
         pending = HilInbox()
-        errors, compute = [], []
+        errors, compute = _Rms(), LogHistogram()
         wall0 = self._wall0 = time.monotonic()
         self._heartbeat(mavlink.MAV_STATE_STANDBY)
         sched = DeadlineScheduler(p.controller.rate_hz) if self.realtime else None
@@ -233,12 +261,10 @@ class VehicleLoop:
             status, reason, ticks, t_usec = self._ticks(samples, pending, sched, stages, errors, compute)
         except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM made one by the command line
             status, reason = 0, f"stopped ({exc or 'SIGINT'})"
-            ticks, t_usec = len(compute), self._t_usec
+            ticks, t_usec = compute.count, self._t_usec
         self._heartbeat(mavlink.MAV_STATE_POWEROFF)
-        err = np.array(errors) if errors else np.array([np.nan])
-        comp = np.array(compute) if compute else np.array([np.nan])
-        return RunSummary(ticks, t_usec * 1e-6, float(np.sqrt(np.mean(err**2))), float(np.median(comp)),
-                          float(np.percentile(comp, 99)), time.monotonic() - wall0, status, reason,
+        return RunSummary(ticks, t_usec * 1e-6, errors.value, compute.quantile(0.5), compute.quantile(0.99),
+                          time.monotonic() - wall0, status, reason,
                           sched.stats.summary() if sched is not None else {}, self.dropped, list(self.events),
                           stages.summary())
 
@@ -276,11 +302,12 @@ class VehicleLoop:
             stages.add(link=self._decode_ns + c2 - c1)
             if self.ground is not None:
                 stages.add(gcs=cg - c0 + c3 - c2)
-            compute.append((self._decode_ns + c3 - c0) / 1e3)
+            tick_us = (self._decode_ns + c3 - c0) / 1e3
+            compute.add(tick_us)
             if self.ground is not None:
-                self.ground.note_tick_time(compute[-1] * 1e-6)
+                self.ground.note_tick_time(tick_us * 1e-6)
             if sched is not None:
-                sched.record_compute(compute[-1] * 1e-6)
+                sched.record_compute(tick_us * 1e-6)
             t_usec = self._t_usec = m.time_usec
             for tr in (*commanded, *out.transitions):
                 what = tr.reason if tr.accepted else f"refused: {tr.reason}"
@@ -289,16 +316,16 @@ class VehicleLoop:
                     print(f"flightstack run: t = {t_usec * 1e-6:.3f} s: {what}", file=sys.stderr, flush=True)
             ref = v.executive.at(t_usec * 1e-6).sample.pos if v.executive.phase is not None else m.pos
             if out.mode in TRACKED:
-                errors.append(np.linalg.norm(m.pos - ref))
-            late = sched.stats.period_error_us[-1] if sched is not None else math.nan
-            if self.verbose and self.rates.is_due("progress", ticks) and errors:
+                errors.add(float(np.linalg.norm(m.pos - ref)))
+            late = sched.stats.period_error_us.last if sched is not None else math.nan
+            if self.verbose and self.rates.is_due("progress", ticks) and errors.count:
                 print(f"flightstack run: t = {t_usec * 1e-6:6.1f} s  {out.mode.value:<8} altitude {m.pos[2]:6.2f} m  "
-                      f"speed {np.linalg.norm(m.vel):5.2f} m/s  error {errors[-1] * 100:5.2f} cm", file=sys.stderr,
+                      f"speed {np.linalg.norm(m.vel):5.2f} m/s  error {errors.last * 100:5.2f} cm", file=sys.stderr,
                       flush=True)
             if self.endpoint.log and self.rates.is_due("log", ticks):
                 self.endpoint.write_row(",".join([str(t_usec), out.mode.value,
                                                   *(repr(float(x)) for x in (*ref, *m.pos, *out.rotor_speed)),
-                                                  str(int(out.saturated)), f"{compute[-1]:.1f}", f"{late:.1f}"]))
+                                                  str(int(out.saturated)), f"{tick_us:.1f}", f"{late:.1f}"]))
             ticks += 1
             if v.executive.finished and v.executive.autostart:
                 reason = "landed and disarmed"

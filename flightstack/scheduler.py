@@ -8,7 +8,8 @@ starts more than a whole period late is an overrun; the schedule then skips the 
 deadlines rather than running them back to back.
 
 ``TimingStats`` keeps the period error (actual start minus deadline) and the compute time
-of each tick, and summarizes them as p50 / p99 / max and the overrun count.
+of the ticks in fixed memory (``histogram.LogHistogram``: a day-long run does not grow it),
+and summarizes them as p50 / p99 / max and the overrun count.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from flightstack.histogram import LogHistogram
 
 
 def distribution(values, empty=math.nan) -> dict[str, float]:
@@ -31,16 +34,17 @@ def distribution(values, empty=math.nan) -> dict[str, float]:
 
 @dataclass
 class TimingStats:
-    period_error_us: list[float] = field(default_factory=list)
-    compute_us: list[float] = field(default_factory=list)
+    period_error_us: LogHistogram = field(default_factory=LogHistogram)
+    """actual tick start minus its deadline [us]; ``.last``: the last tick's"""
+    compute_us: LogHistogram = field(default_factory=LogHistogram)
     overruns: int = 0
 
     def summary(self) -> dict:
         return {
-            "ticks": len(self.period_error_us),
-            **{f"period_error_us_{k}": v for k, v in distribution(self.period_error_us).items()},
+            "ticks": self.period_error_us.count,
+            **{f"period_error_us_{k}": v for k, v in self.period_error_us.summary().items()},
             "overruns": self.overruns,
-            **{f"compute_us_{k}": v for k, v in distribution(self.compute_us).items()},
+            **{f"compute_us_{k}": v for k, v in self.compute_us.summary().items()},
         }
 
 
@@ -75,9 +79,9 @@ class DeadlineScheduler:
         if late > self.period_s:  # missed whole periods: count it, skip ahead instead of bunching up
             self.stats.overruns += 1
             self.k += int(late // self.period_s)
-        self.stats.period_error_us.append(late * 1e6)
+        self.stats.period_error_us.add(late * 1e6)
         self.k += 1
         return late
 
     def record_compute(self, seconds: float) -> None:
-        self.stats.compute_us.append(seconds * 1e6)
+        self.stats.compute_us.add(seconds * 1e6)

@@ -27,7 +27,11 @@ link can be impaired (``impairment``: latency, jitter, drops each way,
 ``sitl/impairment.py``). When
 the vehicle is silent for ``timeout_s`` the sitl reports it once and holds the last
 command (real time does not stop for it); the run ends at ``duration_s``, on POWEROFF or
-on a signal. The period error and the compute time per tick are reported at the end.
+on a signal. The period error and the compute time per tick are reported at the end, as
+p50 / p99 / max kept in fixed memory (``flightstack/histogram.py``), and so is the latency:
+it is measured for the answers that arrive within ``LATENCY_WINDOW_S`` of their sample (a
+later one counts as late, without a latency). The timing log (``timing_log_path``) gets
+each tick's row as its sample leaves that window, so neither grows with the run.
 
 Every tick appends a row to the truth log: ``time_usec``, the true position [m] ENU,
 velocity [m/s] ENU, quaternion (w, x, y, z) ENU<-FLU, body rate [rad/s] FLU, rotor
@@ -52,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightstack.histogram import LogHistogram
 from flightstack.link.hil import (
     battery_message,
     encode,
@@ -62,13 +67,16 @@ from flightstack.link.hil import (
     sensor_messages,
 )
 from flightstack.link.udp import LoopbackEndpoint
-from flightstack.scheduler import DeadlineScheduler, distribution
+from flightstack.scheduler import DeadlineScheduler
 from sitl.battery import Battery
 from sitl.impairment import DelayLine, LinkImpairment
 from sitl.nav_sensors import NavSensors
 
 BATTERY_RATE_HZ = 10.0
 """how often the battery monitor reports [Hz]"""
+LATENCY_WINDOW_S = 2.0
+"""real time: an answer's latency is measured when it arrives within this [s] of its sample"""
+TIMING_COLUMNS = "time_usec,period_error_us,compute_us,latency_us"
 LOG_COLUMNS = ("time_usec,x,y,z,vx,vy,vz,qw,qx,qy,qz,p,q,r,w1,w2,w3,w4,cmd1,cmd2,cmd3,cmd4,battery_v,battery_a,battery_soc")
 
 
@@ -117,8 +125,12 @@ class SitlServer:
         self.timing_log_path = timing_log_path
         self.nav, self.battery = nav, battery
         self._battery_period_usec, self._battery_next_usec = round(1e6 / battery_rate_hz), 0
-        self.latency_us: dict[int, float] = {}
-        """real time: sample time_usec -> time from sending it to the arrival of its answer [us]"""
+        self.latency_us = LogHistogram()
+        """real time: the time from sending a sample to the arrival of its answer [us]"""
+        self._window: dict[int, list[float]] = {}
+        """real time: sample time_usec -> [time_usec, sent (monotonic [s]), period error [us], compute [us], latency
+        [us]] of the ticks of the last ``LATENCY_WINDOW_S``, oldest first"""
+        self._timing_log = None
 
     def close(self) -> None:
         self.endpoint.close()
@@ -213,9 +225,10 @@ class SitlServer:
                 self._finished = True
             if kind != "HIL_ACTUATOR_CONTROLS":
                 continue
-            sent = self._sent_at.get(msg.time_usec)
-            if sent is not None and msg.time_usec not in self.latency_us:
-                self.latency_us[msg.time_usec] = (arrival - sent) * 1e6
+            row = self._window.get(msg.time_usec)
+            if row is not None and math.isnan(row[4]):  # the first answer to a sample still in the window
+                row[4] = (arrival - row[1]) * 1e6
+                self.latency_us.add(row[4])
             if msg.time_usec <= self._newest_usec:
                 self.stats.late += 1  # older than a command already taken: an actuator keeps the newest
                 continue
@@ -246,10 +259,25 @@ class SitlServer:
 
     def _serve_realtime(self) -> None:
         w, sched = self.world, DeadlineScheduler(self.rate_hz)
-        self._last_heard, silent = time.monotonic(), False
+        self._last_heard = time.monotonic()
         self._down, self._up = DelayLine(self.impairment), DelayLine(self.impairment)
-        self._sent_at: dict[int, float] = {}
         self._awaiting, self._answer, self._finished, self._newest_usec = None, None, False, -1
+        window = math.ceil(LATENCY_WINDOW_S * self.rate_hz)
+        self._timing_log = open(self.timing_log_path, "w") if self.timing_log_path else None  # noqa: SIM115
+        if self._timing_log is not None:
+            self._timing_log.write(TIMING_COLUMNS + "\n")
+        try:
+            self._run_realtime(w, sched, window)
+        finally:
+            while self._window:
+                self._leave_window()
+            if self._timing_log is not None:
+                self._timing_log.close()
+        self.stats.timing = sched.stats.summary()
+        self.stats.timing.update(self._latency_summary(), dropped_down=self._down.dropped, dropped_up=self._up.dropped)
+
+    def _run_realtime(self, w, sched: DeadlineScheduler, window: int) -> None:
+        silent = False
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
             sched.wait(self._idle)
             c0 = time.perf_counter()
@@ -265,9 +293,13 @@ class SitlServer:
                 self._say(f"no answer from the vehicle for {self.timeout_s:g} s: holding the last command")
             silent = time.monotonic() - self._last_heard > self.timeout_s
             sample, data = self._sample()
-            self._sent_at[sample.time_usec] = time.monotonic()
+            sent = time.monotonic()
+            row = self._window[sample.time_usec] = [sample.time_usec, sent, sched.stats.period_error_us.last, math.nan,
+                                                     math.nan]
+            if len(self._window) > window:
+                self._leave_window()
             if self.impairment.active:
-                self._down.push(data, self._sent_at[sample.time_usec])
+                self._down.push(data, sent)
                 for _, due in self._down.due(time.monotonic()):
                     self.sock.sendto(due, self.vehicle)
             else:
@@ -276,27 +308,20 @@ class SitlServer:
             self._log_row()
             self._advance(w.held)
             self.stats.ticks += 1
-            sched.record_compute(time.perf_counter() - c0)
+            row[3] = (time.perf_counter() - c0) * 1e6
+            sched.record_compute(row[3] * 1e-6)
         else:
             self.stats.reason = "duration reached"
-        self.stats.timing = sched.stats.summary()
-        self.stats.timing.update(self._latency_summary(), dropped_down=self._down.dropped, dropped_up=self._up.dropped)
-        self._write_timing_log(sched.stats)
+
+    def _leave_window(self) -> None:
+        """The oldest tick leaves the latency window: its row (sample time_usec, period error [us], compute [us],
+        latency of its answer [us], nan when none came within the window) goes to the timing log."""
+        t_usec, _, err, comp, lat = self._window.pop(next(iter(self._window)))
+        if self._timing_log is not None:
+            self._timing_log.write(f"{t_usec},{err:.1f},{comp:.1f},{lat:.1f}\n")
 
     def _latency_summary(self) -> dict:
-        return {**{f"latency_us_{k}": v for k, v in distribution(list(self.latency_us.values())).items()},
-                "answered": len(self.latency_us)}
-
-    def _write_timing_log(self, stats) -> None:
-        """One row per tick: sample time_usec, period error [us], compute [us], latency of its answer [us]."""
-        if not self.timing_log_path:
-            return
-        with open(self.timing_log_path, "w") as fh:
-            fh.write("time_usec,period_error_us,compute_us,latency_us\n")
-            for k, (err, comp) in enumerate(zip(stats.period_error_us, stats.compute_us, strict=False)):
-                t_usec = k * self.period_usec
-                lat = self.latency_us.get(t_usec, float("nan"))
-                fh.write(f"{t_usec},{err:.1f},{comp:.1f},{lat:.1f}\n")
+        return {**{f"latency_us_{k}": v for k, v in self.latency_us.summary().items()}, "answered": self.latency_us.count}
 
     def _log_row(self) -> None:
         if self.endpoint.log:

@@ -42,7 +42,7 @@ def test_a_long_stall_counts_as_an_overrun_and_skips_the_missed_deadlines():
     s.wait()
     assert s.stats.overruns == 1
     s.wait()  # the next tick is on the original grid again, not bunched behind the stall
-    assert s.stats.period_error_us[-1] < 10
+    assert s.stats.period_error_us.last < 10
 
 
 def test_on_the_real_clock_it_ticks_at_the_rate():

@@ -23,10 +23,10 @@ from typing import Protocol
 import numpy as np
 
 from flightstack.control.base import Controller, Wrench
+from flightstack.histogram import LogHistogram
 from flightstack.messages import Command, FlatSample, Reference, SensorData, State
 from flightstack.model.flatness import FlatnessMap
 from flightstack.model.mixer import Mixer
-from flightstack.scheduler import distribution
 from flightstack.trajectory.base import Trajectory
 
 
@@ -133,17 +133,19 @@ class ControlPipeline:
 
 
 class StageTimes:
-    """Wall time per stage of each tick [ns], for ``sitl timing`` and the benchmarks."""
+    """Wall time per stage of each tick, for ``sitl timing`` and the benchmarks: a histogram per stage [us], in
+    fixed memory (``histogram.LogHistogram``)."""
 
     STAGES = ("estimate", "predict", "reference", "control", "mixer", "link", "gcs")
 
     def __init__(self):
-        self.ns: dict[str, list[int]] = {name: [] for name in self.STAGES}
+        self.us: dict[str, LogHistogram] = {name: LogHistogram() for name in self.STAGES}
 
     def add(self, **stage_ns: int) -> None:
+        """Each stage's time [ns] of one tick."""
         for name, ns in stage_ns.items():
-            self.ns[name].append(ns)
+            self.us[name].add(ns * 1e-3)
 
     def summary(self) -> dict[str, dict[str, float]]:
         """p50 / p99 / max [us] of each stage that was timed."""
-        return {name: distribution(np.array(v) / 1e3) for name, v in self.ns.items() if v}
+        return {name: h.summary() for name, h in self.us.items() if h.count}
