@@ -433,8 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=250.0, metavar="HZ", help="loop rate of both (default 250)")
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="flight time [s] (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="noise and link seed (default 0)")
-    p.add_argument("--vehicle-clock", choices=("own", "sensors"), default="own",
-                   help="the vehicle ticks on its own monotonic clock (default) or on each sample's arrival")
+    p.add_argument("--vehicle-clock", choices=("sensors", "own"), default="sensors",
+                   help="the vehicle answers each sample as it arrives (default), or ticks on its own monotonic clock "
+                        "(two free-running clocks: a study of their phase offset)")
     _link_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="histograms of the period error and the latency")

@@ -1,16 +1,19 @@
 """``sitl timing``: fly a mission in real time through both processes and measure the loop's timing.
 
 The sitl (``serve --realtime``) ticks on the wall clock and can impair its link (latency,
-jitter, drops: ``sitl/impairment.py``); the vehicle (``run --realtime``) ticks on its own
-clock. The report puts together:
+jitter, drops: ``sitl/impairment.py``); the vehicle answers each sample as it arrives
+(``vehicle_clock="sensors"``, the default, as PX4 runs its controllers on the IMU's data)
+or ticks on its own clock (``"own"``, ``run --realtime``). The report puts together:
 
 * the period error of both (actual tick start minus its deadline) and their overruns;
 * the latency from a sensor sample to the actuator command that answers it, measured at
   the sitl: from sending the sample to the arrival of its answer (through the impaired
   link both ways), and at how many ticks the previous sample's answer had not arrived
-  (missed). With the vehicle on its own clock the latency includes the wait for its next
-  tick, up to one period: two free-running clocks at one rate keep a phase offset
-  between them; ``vehicle_clock="sensors"`` answers each sample as it arrives;
+  (missed). Answering each sample as it arrives, the latency is the link's and the
+  vehicle's compute time, and an answer misses its tick only when a process lost the CPU
+  for most of a period; on its own clock the latency includes the wait for the vehicle's
+  next tick, up to one period (two free-running clocks at one rate keep a phase offset
+  between them), so a large share of answers miss their tick;
 * the vehicle's compute time per stage (estimate, predict, reference, control, mixer,
   link);
 * the true tracking error: the sitl's truth log against the vehicle's reference at the
@@ -77,11 +80,11 @@ def _csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 def measure(source: str, controller: str = "successive", rate_hz: float = 250.0, duration_s: float = 20.0,
             latency_ms: float = 0.0, jitter_ms: float = 0.0, drop: float = 0.0, seed: int = 0,
-            vehicle_clock: str = "own", timeout_s: float | None = None, progress=None) -> TimingReport:
+            vehicle_clock: str = "sensors", timeout_s: float | None = None, progress=None) -> TimingReport:
     """Fly ``source`` (a scenario name or a waypoint file) for ``duration_s`` in real time and measure.
 
-    ``vehicle_clock``: "own" (the vehicle ticks on its monotonic clock, ``run --realtime``)
-    or "sensors" (it answers each sample as it arrives)."""
+    ``vehicle_clock``: "sensors" (the vehicle answers each sample as it arrives) or "own" (it ticks on its
+    monotonic clock, ``run --realtime``)."""
     if vehicle_clock not in ("own", "sensors"):
         raise ValueError(f"vehicle clock must be 'own' or 'sensors', got {vehicle_clock!r}")
     where = ["--mission", source] if Path(source).suffix else ["--scenario", source]

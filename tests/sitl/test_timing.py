@@ -32,9 +32,26 @@ def test_a_timing_run_over_an_impaired_link_reports_latency_drops_stages_and_tra
     assert r["missed_answers"] > 0.15 * r["ticks"]  # lost or later than one period
     assert set(r["stages_us"]) == {"estimate", "predict", "reference", "control", "mixer", "link"}
     assert r["tracking_rmse_m"] < 0.1  # degraded, not lost: the newest command still takes effect
-    for side in ("sitl_period_error_us", "vehicle_period_error_us"):  # both keep their 250 Hz: the median tick
-        assert 0.0 <= r[side]["p50"] < 4000.0, (side, r[side])  # starts at its deadline, within one 4 ms period
+    # the sitl keeps its 250 Hz: the median tick starts at its deadline, within one 4 ms period; the vehicle answers
+    # each sample as it arrives (the default clock): it has no deadlines of its own
+    assert 0.0 <= r["sitl_period_error_us"]["p50"] < 4000.0, r["sitl_period_error_us"]
+    assert r["vehicle_clock"] == "sensors" and r["vehicle_period_error_us"]["p50"] is None
     assert plot.stat().st_size > 20_000 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.timeout(150)
+def test_answering_each_sample_as_it_arrives_almost_every_answer_is_in_time_for_the_next_tick(tmp_path):
+    """An answer is on its way within the vehicle's compute time (about 1 ms of the 4 ms period), so only a process
+    that loses the CPU for most of a period misses a tick; on its own clock the vehicle keeps a phase offset to the
+    sitl's and misses a large share (measured: 39 % over 10 minutes)."""
+    mission = tmp_path / "hop.waypoints"
+    mission.write_text(HOP)
+    proc = sitl("timing", "--mission", str(mission), "--duration", "4", "--json")
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads(proc.stdout)
+    assert r["ticks"] >= 4 * 250 and r["vehicle_reason"] == "duration reached"
+    assert r["missed_answers"] < 0.05 * r["ticks"], (r["missed_answers"], r["ticks"])
+    assert r["latency_us"]["p50"] < 4000  # within the period: the answer is back before the next tick
 
 
 def test_lockstep_refuses_an_impaired_link_and_bad_settings_are_named():
