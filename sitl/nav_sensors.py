@@ -15,11 +15,14 @@ own, so adding them leaves the plant's and the IMU's noise, and so every flight,
   into body FLU, with white noise 0.005 gauss. Fault ``mag``: no samples.
 * **Barometer** (50 Hz): the ISA pressure at the true altitude above sea level (home altitude
   plus the height), its pressure altitude and the ISA temperature, with white noise 0.01 hPa
-  (about 8 cm). Fault ``baro``: no samples.
+  (about 8 cm), read within the sensor's range (``BARO_RANGE_HPA``, an MS5611's 10..1200 hPa:
+  a vehicle that flew off far above it reads 10 hPa, as the chip saturates, never an error).
+  Fault ``baro``: no samples.
 
 The international standard atmosphere up to 11 km: p = p0 (1 - L h / T0)^(g0 M / (R L)) with
 p0 = 101325 Pa, T0 = 288.15 K, L = 0.0065 K/m and the exponent 5.25588; its inverse gives the
-pressure altitude.
+pressure altitude. Above the height where the formula's base reaches 0 (44.3 km) the
+pressure is 0.
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ ISA_T0_K = 288.15
 ISA_LAPSE_K_M = 0.0065
 ISA_EXPONENT = 5.25588
 """g0 M / (R L) of the ISA troposphere"""
+BARO_RANGE_HPA = (10.0, 1200.0)
+"""what the barometer can read [hPa] (an MS5611's range); a reading outside is clamped to it"""
 GPS_FIX_3D = 3
 GPS_NO_FIX = 1
 FAULTS = ("gps", "gps-fix", "mag", "baro", "battery")
@@ -49,7 +54,7 @@ monitor"""
 
 def isa_pressure_pa(altitude_m: float) -> float:
     """ISA static pressure [Pa] at ``altitude_m`` [m] above mean sea level (troposphere)."""
-    return ISA_P0_PA * (1.0 - ISA_LAPSE_K_M * altitude_m / ISA_T0_K) ** ISA_EXPONENT
+    return ISA_P0_PA * max(1.0 - ISA_LAPSE_K_M * altitude_m / ISA_T0_K, 0.0) ** ISA_EXPONENT
 
 
 def pressure_altitude_m(pressure_pa: float) -> float:
@@ -173,6 +178,7 @@ class NavSensors:
         if self._baro.due(t_usec) and not s.failed("baro", t_usec):
             altitude = s.home_lla[2] + float(plant.pos[2])
             pressure_hpa = isa_pressure_pa(altitude) / 100.0 + float(self._noise(s.baro_std_hpa, 1)[0])
+            pressure_hpa = min(max(pressure_hpa, BARO_RANGE_HPA[0]), BARO_RANGE_HPA[1])
             baro = BaroSample(pressure_hpa, pressure_altitude_m(pressure_hpa * 100.0),
                               ISA_T0_K - ISA_LAPSE_K_M * altitude - 273.15)
         if self._gps.due(t_usec):

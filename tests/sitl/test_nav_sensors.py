@@ -48,6 +48,21 @@ def test_the_isa_atmosphere_matches_its_standard_table():
         assert pressure_altitude_m(pressure) == pytest.approx(alt, abs=0.2)
 
 
+@pytest.mark.timeout(30)
+def test_far_above_the_barometers_range_it_reads_its_floor_and_the_sitl_goes_on():
+    """A vehicle flown off (the sitl holding its last command after the vehicle is gone) once climbed past 44.3 km,
+    where the troposphere's formula has a negative base: the pressure came out complex and the sitl crashed
+    encoding HIL_SENSOR. Now the barometer saturates at its floor, as the chip does."""
+    assert isa_pressure_pa(50_000.0) == 0.0
+    for height in (40_000.0, 60_000.0):
+        run = fly(NavSensorSettings(home_lla=HOME), 0.1, pos=(0.0, 0.0, height))
+        baro = next(s.baro for _, s, _ in run if s.baro is not None)
+        assert baro.pressure_hpa == 10.0 and math.isfinite(baro.altitude_m) and isinstance(baro.altitude_m, float)
+    run = fly(NavSensorSettings(home_lla=HOME, **QUIET), 0.1, pos=(0.0, 0.0, 1000.0))  # in range: the ISA value
+    assert next(s.baro for _, s, _ in run if s.baro is not None).pressure_hpa == pytest.approx(
+        isa_pressure_pa(1488.0) / 100.0)
+
+
 @pytest.mark.timeout(10)
 def test_the_earth_field_points_north_and_down_by_its_inclination():
     f = earth_field_enu(0.5, 60.0, 0.0)
