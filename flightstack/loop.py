@@ -26,6 +26,8 @@ Failsafe: no sensors for ``sensor_timeout_s`` -> the motors are commanded to sto
 started: before the first sample the vehicle waits for the simulator (which may be
 loading or compiling its kernels), says so once ``sensor_timeout_s`` has passed, and gives
 up after ``startup_timeout_s`` with a message that names where it waited, exit status 3.
+The silence is counted in the time the vehicle spent waiting (the socket's timeouts; in real time, its ticks
+without a sample), not on the wall clock, so a pause of the whole machine is not taken for a sensor loss.
 
 Onboard log (CSV with a header, ``LOG_COLUMNS``): per tick ``time_usec`` of the sample
 answered, the mode after the tick, the reference position [m] ENU (the measured position
@@ -194,17 +196,28 @@ class VehicleLoop:
             print(f"flightstack run: waiting for the simulator's sensors at {self.sitl[0]}:{self.sitl[1]} "
                   f"(up to {self.startup_timeout_s:g} s, --startup-timeout)", file=sys.stderr, flush=True)
 
-    def _next_sample(self, deadline: float, pending: HilInbox):
-        """The next complete (HIL_SENSOR, ODOMETRY) pair before ``deadline``, or None; if newer ones have arrived
-        meanwhile (a vehicle behind a sitl on the wall clock), the newest, the older ones dropped and counted."""
-        while time.monotonic() < deadline:
-            self.sock.settimeout(max(min(deadline - time.monotonic(), 0.5), 1e-4))
+    def _next_sample(self, timeout_s: float, pending: HilInbox):
+        """The next complete (HIL_SENSOR, ODOMETRY) pair within ``timeout_s`` of waiting, or None; if newer ones
+        have arrived meanwhile (a vehicle behind a sitl on the wall clock), the newest, the older ones dropped and
+        counted.
+
+        None means that nothing came while the vehicle waited, not that the wall clock moved: the wait is counted in
+        the slices the socket was asked to wait, so a pause of the whole machine (a suspended laptop, a migrated
+        virtual machine: both processes frozen, the sitl too) does not count as silence, and past the timeout what
+        is already in the socket is read once more."""
+        waited = 0.0
+        while waited < timeout_s:
+            slice_s = max(min(timeout_s - waited, 0.5), 1e-4)
+            self.sock.settimeout(slice_s)
+            t_wait = time.monotonic()
             try:
                 data, _ = self.sock.recvfrom(65536)
             except TimeoutError:
+                waited += slice_s  # what was asked for: a frozen process's slice lasts longer on the wall clock
                 if not self._started:
                     self._announce(time.monotonic() - self._wall0)
                 continue
+            waited += min(time.monotonic() - t_wait, slice_s)
             t0 = time.perf_counter_ns()
             for msg in self.mav.parse_buffer(data) or []:
                 sample = pending.take(msg)
@@ -216,7 +229,7 @@ class VehicleLoop:
                         sample = newer
                     self._decode_ns += decode_ns
                     return sample
-        return None
+        return self._newest_sample(pending)
 
     def _newest_sample(self, pending: HilInbox):
         """Real time: everything that has arrived, without waiting; the newest complete sample or None."""
@@ -233,17 +246,17 @@ class VehicleLoop:
     def _samples(self, pending: HilInbox, sched):
         """The samples to answer, one per tick: blocking in lockstep, on the scheduler in real time.
         Yields None once the sensors have been silent for sensor_timeout_s (startup_timeout_s before the first)."""
-        last = time.monotonic()
+        empty = 0  # real time: ticks since the last sample (a pause of the machine skips ahead: one tick)
         while True:
             if not self.realtime:
-                yield self._next_sample(time.monotonic() + self._sensor_timeout_s(), pending)
+                yield self._next_sample(self._sensor_timeout_s(), pending)
                 continue
             sched.wait()
             m = self._newest_sample(pending)
             if m is not None:
-                last = time.monotonic()
+                empty = 0
                 yield m
-            elif time.monotonic() - last > self._sensor_timeout_s():
+            elif (empty := empty + 1) * sched.period_s > self._sensor_timeout_s():
                 yield None
             elif not self._started and sched.k % 50 == 0:
                 self._announce(time.monotonic() - self._wall0)

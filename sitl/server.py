@@ -25,8 +25,9 @@ until a newer one arrives (a late answer still takes effect at the next tick if 
 newer came; an answer older than the one held is ignored; both count as late). The
 link can be impaired (``impairment``: latency, jitter, drops each way,
 ``sitl/impairment.py``). When
-the vehicle is silent for ``timeout_s`` the sitl reports it once and holds the last
-command (real time does not stop for it); the run ends at ``duration_s``, on POWEROFF or
+the vehicle has sent nothing over ``timeout_s`` worth of samples (counted in samples sent, not on the wall
+clock, so that a pause of the whole machine, which froze the vehicle too, is not taken for its silence) the sitl
+reports it once and holds the last command (real time does not stop for it); the run ends at ``duration_s``, on POWEROFF or
 on a signal. The period error and the compute time per tick are reported at the end, as
 p50 / p99 / max kept in fixed memory (``flightstack/histogram.py``), and so is the latency:
 it is measured for the answers that arrive within ``LATENCY_WINDOW_S`` of their sample (a
@@ -218,7 +219,7 @@ class SitlServer:
 
     def _deliver(self, data: bytes, arrival: float) -> None:
         """Real time: an answer datagram delivered at ``arrival`` (monotonic [s])."""
-        self._last_heard = arrival
+        self._unheard = 0
         for msg in self.mav.parse_buffer(data) or []:
             kind = msg.get_type()
             if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
@@ -248,18 +249,23 @@ class SitlServer:
                 return
             ready, _, _ = select.select([self.sock], [], [], max(min(until, self._down.next_due,
                                                                     self._up.next_due) - now, 0.0))
-            if not ready:
-                continue
-            arrived = time.monotonic()
-            for data in self.endpoint.datagrams():
-                if self.impairment.active:
-                    self._up.push(data, arrived)
-                else:
-                    self._deliver(data, arrived)
+            if ready:
+                self._take_arrived()
+
+    def _take_arrived(self) -> None:
+        """Real time: the datagrams that have arrived, read without waiting, delivered (or queued on the impaired
+        link)."""
+        arrived = time.monotonic()
+        for data in self.endpoint.datagrams():
+            if self.impairment.active:
+                self._up.push(data, arrived)
+            else:
+                self._deliver(data, arrived)
 
     def _serve_realtime(self) -> None:
         w, sched = self.world, DeadlineScheduler(self.rate_hz)
-        self._last_heard = time.monotonic()
+        self._unheard = 0
+        """samples sent since the vehicle was last heard from"""
         self._down, self._up = DelayLine(self.impairment), DelayLine(self.impairment)
         self._awaiting, self._answer, self._finished, self._newest_usec = None, None, False, -1
         window = math.ceil(LATENCY_WINDOW_S * self.rate_hz)
@@ -277,7 +283,7 @@ class SitlServer:
         self.stats.timing.update(self._latency_summary(), dropped_down=self._down.dropped, dropped_up=self._up.dropped)
 
     def _run_realtime(self, w, sched: DeadlineScheduler, window: int) -> None:
-        silent = False
+        silent, silence = False, math.ceil(self.timeout_s * self.rate_hz)
         while self.duration_usec is None or w.plant.time_usec < self.duration_usec:
             sched.wait(self._idle)
             c0 = time.perf_counter()
@@ -288,10 +294,12 @@ class SitlServer:
                 self.stats.missed += 1  # the previous sample's answer is not here (yet)
             if self._answer is not None:
                 w.held = self._answer  # the newest answer takes effect now
-            if time.monotonic() - self._last_heard > self.timeout_s and not silent:
+            if self._unheard >= silence:
+                self._take_arrived()  # what already waits first
+            if self._unheard >= silence and not silent:
                 self.stats.timeouts += 1
                 self._say(f"no answer from the vehicle for {self.timeout_s:g} s: holding the last command")
-            silent = time.monotonic() - self._last_heard > self.timeout_s
+            silent = self._unheard >= silence
             sample, data = self._sample()
             sent = time.monotonic()
             row = self._window[sample.time_usec] = [sample.time_usec, sent, sched.stats.period_error_us.last, math.nan,
@@ -304,7 +312,7 @@ class SitlServer:
                     self.sock.sendto(due, self.vehicle)
             else:
                 self.sock.sendto(data, self.vehicle)
-            self._awaiting, self._answer = sample.time_usec, None
+            self._awaiting, self._answer, self._unheard = sample.time_usec, None, self._unheard + 1
             self._log_row()
             self._advance(w.held)
             self.stats.ticks += 1

@@ -4,6 +4,7 @@ Every process binds 127.0.0.1 only, runs under a timeout and is killed in ``fina
 """
 
 import json
+import signal
 import socket
 import subprocess
 import sys
@@ -151,6 +152,41 @@ def test_killing_one_process_mid_flight_is_noticed_by_the_other(tmp_path, hop, k
     else:
         assert sitl.returncode == 0 and "holding the last command" in err and "duration reached" in err
         assert np.loadtxt(log, delimiter=",", skiprows=1)[-1, 0] >= 5.99e6  # it kept simulating to the end
+
+
+@pytest.mark.exclusive
+@pytest.mark.parametrize("frozen", ["both", "sitl"])
+def test_a_pause_of_the_whole_machine_is_not_a_sensor_loss_but_a_frozen_simulator_is(tmp_path, hop, frozen):
+    """Both processes frozen three times for twice their timeouts (a suspended laptop, a migrated virtual machine:
+    the wall clock runs on) fly on when they resume, the vehicle first, neither reporting the other silent; the sitl alone
+    frozen as long is a sensor loss to the vehicle, which fails safe. A long real-time run once ended in the
+    failsafe after such a pause: the vehicle judged the silence on the wall clock before reading its socket."""
+    port, log = free_port(), tmp_path / "t.csv"
+    sitl = serve(port, hop, log, "--realtime", "--duration", "60", "--timeout", "1")
+    vehicle = fly(port, hop, "--sensor-timeout", "1", "--json")
+    frozen_procs = [vehicle, sitl] if frozen == "both" else [sitl]
+    try:
+        wait_for_flight(log)
+        for _ in range(3 if frozen == "both" else 1):  # each caught the old code in about half the runs
+            for p in frozen_procs:
+                p.send_signal(signal.SIGSTOP)
+            time.sleep(2.0)
+            for p in frozen_procs:
+                p.send_signal(signal.SIGCONT)
+            time.sleep(0.5)
+        out, err, s_err = finish(vehicle, sitl)
+    finally:
+        for p in frozen_procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)  # so that stop() can end it
+        stop(vehicle, sitl)
+    assert "Traceback" not in err + s_err
+    if frozen == "both":
+        assert vehicle.returncode == 0 and "failsafe" not in err, err
+        assert json.loads(out)["reason"] == "landed and disarmed" and "holding the last command" not in s_err, s_err
+        assert "the vehicle finished" in s_err
+    else:
+        assert vehicle.returncode == 3 and "failsafe: no sensors for 1 s" in err, err
 
 
 class FakeVehicle:
