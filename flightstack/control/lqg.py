@@ -151,6 +151,9 @@ def tracking_transform(k_ref) -> np.ndarray:
     return T
 
 
+KALMAN_FILTERS = ("steady", "time-varying")
+
+
 def _rank_check(name: str, M: np.ndarray, n: int) -> None:
     rank = np.linalg.matrix_rank(M)
     if rank < n:
@@ -163,14 +166,17 @@ class LQG(Controller):
     Keywords: ``q`` (9) and ``r`` (4) the LQR weights (``DEFAULT_Q``, ``DEFAULT_R``),
     ``k_ref`` k of v_ref [1/s] (scalar or per axis), ``noise`` the ``SensorNoise`` the
     measurement covariance comes from (default ``SensorNoise()``), ``process_noise`` a
-    :class:`ProcessNoise` (densities of V).
+    :class:`ProcessNoise` (densities of V), ``kalman`` "steady" (the stationary gain from the
+    discrete Riccati equation, computed once: the default) or "time-varying" (filterpy's filter).
     """
 
     name = "lqg"
 
     def __init__(self, params: VehicleParams, rate_hz: float, *, q=DEFAULT_Q, r=DEFAULT_R, k_ref=DEFAULT_K_REF,
-                 noise=None, process_noise: ProcessNoise | None = None):
+                 noise=None, process_noise: ProcessNoise | None = None, kalman: str = "steady"):
         super().__init__(params, rate_hz)
+        if kalman not in KALMAN_FILTERS:
+            raise ValueError(f"kalman must be one of {', '.join(KALMAN_FILTERS)}, got {kalman!r}")
         if noise is None:
             noise = SensorNoise()
         k = np.broadcast_to(np.asarray(k_ref, float), (3,)).copy()
@@ -204,7 +210,7 @@ class LQG(Controller):
         self.period_usec = round(self.period_s * 1e6)
         self.R_meas = measurement_covariance(noise)
         self.filter = DeviationKalmanFilter(self.A_aug, self.B_aug, self.process_noise.density(), self.R_meas,
-                                            self.period_usec)
+                                            self.period_usec, steady=kalman == "steady")
         self.inertia = params.inertia_kg_m2
         self.inertia_inv = np.linalg.inv(self.inertia)
         self.mixer = Mixer(params)

@@ -36,8 +36,18 @@ transfer matrix, 2.2.3), white in continuous time with the densities of
 :class:`ProcessNoise`, and is discretized exactly over the period (Van Loan):
 Q_d = int_0^dt exp(A~ s) V exp(A~' s) ds.
 
-The filter itself is ``filterpy.kalman.KalmanFilter`` (predict: x = F x + B u,
-P = F P F' + Q; update in Joseph form).
+**Steady state (the default of the LQG).** The model is time-invariant (A_d, C~, Q_d, W fixed at
+the loop period), so the filter's gain converges to the stationary one: P^- solves the
+discrete Riccati equation P = A_d P A_d' - A_d P C' (C P C' + W)^-1 C P A_d' + Q_d and
+K = P^- C' (C P^- C' + W)^-1 (``steady_state``, scipy's ``solve_discrete_are``). With
+``steady=True`` that gain is computed once and every step is two matrix-vector products,
+x^- = A_d x + B_d u and x = x^- + K (z - C x^-), as an embedded target runs it; the
+covariance stays at the stationary posterior (I - K C) P^-. A step of another length
+(a sample dropped in real time) is propagated with its own A_d and B_d and keeps the gain. ``tests/control/test_lqg.py``
+checks that K equals the gain filterpy's filter converges to and that the two filters'
+estimates meet. Without it (``steady=False``) the filter is
+``filterpy.kalman.KalmanFilter`` (predict: x = F x + B u, P = F P F' + Q; update in
+Joseph form), its gain starting from the initial covariance.
 """
 
 from __future__ import annotations
@@ -198,7 +208,8 @@ class DeviationKalmanFilter:
     compensation). Times are integer microseconds.
     """
 
-    def __init__(self, A: np.ndarray, B: np.ndarray, V: np.ndarray, R: np.ndarray, period_usec: int):
+    def __init__(self, A: np.ndarray, B: np.ndarray, V: np.ndarray, R: np.ndarray, period_usec: int,
+                 steady: bool = False):
         self.A, self.B, self.V = np.asarray(A, float), np.asarray(B, float), np.asarray(V, float)
         self.C = output_matrix()
         self.period_usec = int(period_usec)
@@ -208,6 +219,13 @@ class DeviationKalmanFilter:
         self.kf.F, self.kf.B, self.kf.Q = Ad, Bd, Qd
         self.kf.H, self.kf.R = self.C, np.asarray(R, float)
         self.kf.x = np.zeros(N_STATE)
+        self.steady = bool(steady)
+        """the stationary gain, computed once (else filterpy's time-varying filter)"""
+        if self.steady:
+            P_prior, K = steady_state(Ad, self.C, Qd, self.kf.R)
+            self.kf.K, self.kf.P_prior = K, P_prior
+            self._P_steady = (np.eye(N_STATE) - K @ self.C) @ P_prior
+            self.kf.P = self._P_steady.copy()
         self.ref: ReferencePoint | None = None
         self.time_usec: int | None = None
 
@@ -227,10 +245,11 @@ class DeviationKalmanFilter:
         return self.time_usec is not None
 
     def initialize(self, x: np.ndarray, P: np.ndarray, ref: ReferencePoint, time_usec: int) -> None:
-        """Start at the absolute 12-state ``x`` with covariance ``P``, relative to ``ref`` at ``time_usec``."""
+        """Start at the absolute 12-state ``x`` with covariance ``P`` (the steady filter keeps its stationary one),
+        relative to ``ref`` at ``time_usec``."""
         self.ref = ref
         self.kf.x = difference(np.asarray(x, float), ref.x)
-        self.kf.P = np.array(P, dtype=float)
+        self.kf.P = self._P_steady.copy() if self.steady else np.array(P, dtype=float)
         self.time_usec = int(time_usec)
 
     @property
@@ -257,7 +276,10 @@ class DeviationKalmanFilter:
     def time_update(self, du: np.ndarray, dt_usec: int, new_ref: ReferencePoint | None = None) -> None:
         """Prior at time_usec + dt_usec: (2.42) over the step, then re-expressed relative to ``new_ref``."""
         Ad, Bd, Qd = self.model(dt_usec)
-        self.kf.predict(u=du, B=Bd, F=Ad, Q=Qd)
+        if self.steady:
+            self.kf.x = Ad @ self.kf.x + Bd @ du
+        else:
+            self.kf.predict(u=du, B=Bd, F=Ad, Q=Qd)
         moved = self.ref.moved(dt_usec * 1e-6)
         if new_ref is None:
             new_ref = ReferencePoint(moved, self.ref.x_dot + self.ref.x_ddot * dt_usec * 1e-6, self.ref.x_ddot,
@@ -273,4 +295,7 @@ class DeviationKalmanFilter:
         z = np.asarray(y, float) - self.C @ self.ref.x
         prior_yaw = self.kf.x[YAW]
         z[YAW] = prior_yaw + wrap_angle(z[YAW] - prior_yaw)
-        self.kf.update(z)
+        if self.steady:
+            self.kf.x = self.kf.x + self.kf.K @ (z - self.C @ self.kf.x)
+        else:
+            self.kf.update(z)

@@ -140,6 +140,50 @@ def test_stationary_filter_is_stable_and_the_filter_converges_to_it():
     assert np.allclose(f.kf.K, K, rtol=1e-6, atol=1e-9)
 
 
+def _filters():
+    """The LQG's steady filter and its time-varying one (filterpy), on one model."""
+    steady, varying = LQG(P, RATE_HZ).filter, LQG(P, RATE_HZ, kalman="time-varying").filter
+    assert steady.steady and not varying.steady
+    return steady, varying
+
+
+def test_the_steady_filter_has_the_gain_filterpys_filter_converges_to():
+    steady, varying = _filters()
+    varying.initialize(np.zeros(12), np.eye(12), ReferencePoint.hover(np.zeros(3), 0.0, P.weight_n), 0)
+    for _ in range(3000):
+        varying.time_update(np.zeros(4), varying.period_usec)
+        varying.measurement_update(np.zeros(9))
+    assert np.allclose(steady.kf.K, varying.kf.K, rtol=1e-6, atol=1e-9)
+    assert np.allclose(steady.covariance, varying.covariance, rtol=1e-6, atol=1e-12)  # the stationary posterior
+
+
+def test_on_the_same_measurements_the_steady_and_the_time_varying_estimates_meet():
+    """From one start and one noisy measurement sequence (with inputs), the estimates differ while the
+    time-varying gain settles from its initial covariance and then agree: the gain is all that differs."""
+    steady, varying = _filters()
+    rng = np.random.default_rng(5)
+    ref = ReferencePoint.hover(np.array([1.0, -2.0, 3.0]), 0.3, P.weight_n)
+    x0 = ref.x + rng.normal(0.0, 0.05, 12)
+    P0 = np.diag(np.concatenate([np.diag(steady.kf.R), np.full(3, 0.05**2)]))
+    for f in (steady, varying):
+        f.initialize(x0, P0, ref, 0)
+    gaps = []
+    for k in range(2500):
+        du = rng.normal(0.0, [0.3, 0.005, 0.005, 0.002])
+        y = ref.x[:9] + rng.normal(0.0, np.sqrt(np.diag(steady.kf.R)))
+        for f in (steady, varying):
+            f.time_update(du, f.period_usec)
+            f.measurement_update(y)
+        gaps.append(np.max(np.abs(steady.mean - varying.mean)))
+    assert gaps[0] > 1e-4  # a different gain at the start: different estimates
+    assert max(gaps[-100:]) < 1e-9 * max(gaps[:10]) + 1e-12
+
+
+def test_the_lqg_refuses_an_unknown_filter():
+    with pytest.raises(ValueError, match="kalman must be one of steady, time-varying"):
+        LQG(P, RATE_HZ, kalman="extended")
+
+
 def test_filter_on_a_noisy_hover_beats_the_raw_measurement():
     rng = np.random.default_rng(7)
     plant = Plant(P, rng=rng)
@@ -219,13 +263,21 @@ def test_one_time_update_per_tick_with_or_without_predict_and_predict_leaves_the
         assert w_on[0] == pytest.approx(w_off[0], abs=1e-9)
 
 
-def test_reset_starts_the_filter_at_the_state():
-    c = LQG(P, RATE_HZ)
+@pytest.mark.parametrize("kalman", ["steady", "time-varying"])
+def test_reset_starts_the_filter_at_the_state(kalman):
+    """At the state given; the time-varying filter with the initial covariance, the steady one with its
+    stationary posterior (its gain does not depend on a start)."""
+    c = LQG(P, RATE_HZ, kalman=kalman)
     ref = FlatnessMap(P).reference(Sinusoid().sample(0.7))
     x = np.concatenate([ref.sample.pos, ref.sample.vel, ref.euler, ref.euler_rate])
     c.reset(c._state(x, 1234))
     assert c.filter.time_usec == 1234 and np.allclose(c.filter.mean, x, atol=1e-12)
-    assert np.allclose(c.filter.covariance, c._initial_covariance())
+    if kalman == "time-varying":
+        assert np.allclose(c.filter.covariance, c._initial_covariance())
+    else:
+        Ad, _, Qd = c.filter.model(c.period_usec)
+        P_prior, K = steady_state(Ad, c.filter.C, Qd, c.R_meas)
+        assert np.allclose(c.filter.covariance, (np.eye(12) - K @ c.filter.C) @ P_prior)
 
 
 # --- closed loop ---------------------------------------------------------------------------
