@@ -4,7 +4,9 @@ answering each sample as it arrives and on its own clock.
     python -m benchmarks.realtime [--duration 60] [--json]
 
 Prints, per rate, the period error p50 / p99 / max and the overruns of the sitl and of the
-vehicle, the answer latency and the missed answers, and beside them the machine's floor: a
+vehicle, the share of each run they spent spinning before their deadlines and the margin they
+measured (``flightstack/scheduler.py``), the answer latency and the missed answers, and beside
+them the machine's floor: a
 lone scheduler doing nothing at the same rate, and how often a spinning process lost the
 CPU (on a virtual machine the host takes it away; no loop can be better than that). It
 takes about five minutes for the default 60 s runs; run it on an otherwise idle machine,
@@ -52,6 +54,7 @@ def realtime_rows(duration_s: float) -> dict[str, dict]:
             s = measure("spiral", "successive", rate, duration_s, vehicle_clock=clock).summary()
             row = rows[f"{rate:g} Hz, {clock}"] = {key: s[key] for key in (
                 "sitl_period_error_us", "sitl_overruns", "vehicle_period_error_us", "vehicle_overruns", "latency_us",
+                "sitl_spin_fraction", "sitl_spin_margin_us", "vehicle_spin_fraction", "vehicle_spin_margin_us",
                 "missed_answers", "ticks", "tracking_rmse_m", "stages_us")}
             row["platform"] = floor
     return rows
@@ -72,12 +75,14 @@ def main(argv=None) -> int:
         return 0
     print(f"Real time, spiral with successive, {args.duration:g} s per row (period error and latency in us); "
           "vehicle clock: sensors = it answers each sample as it arrives, own = it ticks on its own clock")
-    print(f"  {'rate, vehicle clock':<20}{'who':<9}{'p50':>9}{'p99':>9}{'max':>9}{'overruns':>10}")
+    print(f"  {'rate, vehicle clock':<20}{'who':<9}{'p50':>9}{'p99':>9}{'max':>9}{'overruns':>10}{'spinning':>10}"
+          f"{'margin':>8}")
     for name, r in rows.items():
         for who in ("sitl", "vehicle"):
             overruns = r[f"{who}_overruns"]
             if overruns is not None:
-                print(f"  {name:<20}{who:<9}{_cells(r[f'{who}_period_error_us'])}{overruns:10d}")
+                print(f"  {name:<20}{who:<9}{_cells(r[f'{who}_period_error_us'])}{overruns:10d}"
+                      f"{r[f'{who}_spin_fraction'] * 100:9.1f}%{r[f'{who}_spin_margin_us']:8.0f}")
         missed = r["missed_answers"] / r["ticks"] if r["ticks"] else float("nan")
         print(f"  {name:<20}{'latency':<9}{_cells(r['latency_us'])}   missed {r['missed_answers']} of {r['ticks']} "
               f"({missed * 100:.2f} %); tracking RMSE {r['tracking_rmse_m'] * 1000:.1f} mm")

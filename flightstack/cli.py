@@ -390,7 +390,8 @@ def _run(args: argparse.Namespace) -> int:
             t = summary.timing
             print(f"flightstack run: real time: period error p50 {t['period_error_us_p50']:.0f} us, p99 "
                   f"{t['period_error_us_p99']:.0f} us, max {t['period_error_us_max']:.0f} us; overruns "
-                  f"{t['overruns']}; dropped samples {summary.dropped}")
+                  f"{t['overruns']}; spinning {t['spin_fraction'] * 100:.1f} % (margin {t['spin_margin_us']:.0f} us); "
+                  f"dropped samples {summary.dropped}")
     return summary.status
 
 

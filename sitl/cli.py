@@ -219,7 +219,8 @@ def _serve(args: argparse.Namespace) -> int:
         t = stats.timing
         print(f"sitl serve: real time: period error p50 {t['period_error_us_p50']:.0f} us, p99 "
               f"{t['period_error_us_p99']:.0f} us, max {t['period_error_us_max']:.0f} us; overruns {t['overruns']}; "
-              f"missed answers {stats.missed}; compute p50 {t['compute_us_p50']:.0f} us; answer latency p50 "
+              f"missed answers {stats.missed}; spinning {t['spin_fraction'] * 100:.1f} % (margin "
+              f"{t['spin_margin_us']:.0f} us); compute p50 {t['compute_us_p50']:.0f} us; answer latency p50 "
               f"{t['latency_us_p50']:.0f} us, p99 {t['latency_us_p99']:.0f} us", file=sys.stderr)
     if args.json:
         print(json.dumps({"reason": stats.reason, "ticks": stats.ticks, "late": stats.late,

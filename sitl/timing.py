@@ -60,6 +60,10 @@ class TimingReport:
             "stages_us": self.vehicle.get("stages_us", {}),
             "sitl_overruns": t["overruns"],
             "vehicle_overruns": self.vehicle["timing"].get("overruns"),
+            "sitl_spin_fraction": t.get("spin_fraction"),
+            "sitl_spin_margin_us": t.get("spin_margin_us"),
+            "vehicle_spin_fraction": self.vehicle["timing"].get("spin_fraction"),
+            "vehicle_spin_margin_us": self.vehicle["timing"].get("spin_margin_us"),
             "ticks": self.sitl["ticks"],
             "missed_answers": self.sitl["missed"],
             "late_answers": self.sitl["late"],
@@ -138,6 +142,9 @@ def print_report(report: TimingReport) -> None:
     print(f"  overruns: sitl {s['sitl_overruns']}, vehicle {s['vehicle_overruns']}; answers missed (too late or "
           f"lost) {s['missed_answers']} of {s['ticks']} ticks; datagrams dropped by the link: down "
           f"{s['dropped_down']}, up {s['dropped_up']}")
+    spins = [f"{who} {s[f'{who}_spin_fraction'] * 100:.1f} % of the run (margin {s[f'{who}_spin_margin_us']:.0f} us)"
+             for who in ("sitl", "vehicle") if s[f"{who}_spin_fraction"] is not None]
+    print(f"  spinning before the deadlines: {'; '.join(spins)}")
     print(f"  tracking error (truth against the reference): RMSE {s['tracking_rmse_m'] * 100:.2f} cm, max "
           f"{s['tracking_max_m'] * 100:.2f} cm; vehicle: {s['vehicle_reason']}")
 
