@@ -2,14 +2,15 @@
 
     python -m benchmarks.soak [--duration 1800] [--interval 15] [--rate 250] [--json]
 
-``sitl serve --realtime`` and ``flightstack run --realtime`` (both ``--airborne``, the spiral, then a hover at its
-end until ``--duration`` is up) with a ground-station link open on loopback, so that the vehicle's MAVLink
-services and telemetry run too, as on a rig with QGroundControl attached. Every ``--interval`` seconds the resident
+``sitl serve --realtime`` (with a battery that lasts the run) and ``flightstack run`` answering each sample as it
+arrives (both ``--airborne``, the spiral, then a hover at its end until ``--duration`` is up) with a ground-station
+link open on loopback, so that the vehicle's MAVLink services and telemetry run too, as on a rig with QGroundControl
+attached. Every ``--interval`` seconds the resident
 memory (``VmRSS`` in ``/proc/PID/status``) of each process is read. The table gives, per process, the memory after
 the first minute (imports, compiled kernels and warm-up are done by then) and at the end, the growth between them
 and its rate (a least-squares line through the samples after the first minute). The aim (issue 14): under 5 MB of
 growth over 30 minutes after the first minute. Run it on an otherwise idle machine: the two processes tick in real
-time.
+time. A run that ends before ``--duration`` (a failsafe) is said so and exits 1.
 """
 
 from __future__ import annotations
@@ -62,6 +63,13 @@ def growth(samples: list[tuple[float, int]]) -> dict:
             "growth_mb": float(mb[-1] - mb[0]), "rate_mb_per_min": rate}
 
 
+def battery_mah(duration_s: float) -> float:
+    """A battery [mAh] that lasts the run: the default 850 mAh hovers about 700 s, and at its critical charge the
+    vehicle's failsafe returns and lands, which would end a long soak early; 850 mAh per 600 s of the run and
+    5 minutes more leaves a margin over the failsafe."""
+    return max(850.0, 850.0 * (duration_s + 300.0) / 600.0)
+
+
 def soak(duration_s: float, interval_s: float, rate_hz: float) -> dict:
     samples: dict[str, list[tuple[float, int]]] = {name: [] for name in PROCESSES}
     next_at = [0.0]
@@ -82,7 +90,7 @@ def soak(duration_s: float, interval_s: float, rate_hz: float) -> dict:
         link = f"udp:127.0.0.1:{gcs.getsockname()[1]}"
         done = fly_both(
             ["--scenario", "spiral", "--realtime", "--airborne", "--rate", f"{rate_hz:g}",
-             "--duration", f"{duration_s + 5.0:g}", "--json"],
+             "--duration", f"{duration_s + 5.0:g}", "--battery-capacity", f"{battery_mah(duration_s):.0f}", "--json"],
             ["--scenario", "spiral", "--autostart", "--airborne", "--rate", f"{rate_hz:g}",
              "--duration", f"{duration_s:g}", "--gcs", link, "--json"],
             duration_s + 300.0, progress)
@@ -92,7 +100,8 @@ def soak(duration_s: float, interval_s: float, rate_hz: float) -> dict:
     vehicle, sitl = json.loads(done.vehicle_out), json.loads(done.sitl_out)
     return {"duration_s": duration_s, "rate_hz": rate_hz, "interval_s": interval_s,
             "processes": {name: growth(s) for name, s in samples.items()},
-            "ticks": sitl["ticks"], "missed_answers": sitl["missed"], "vehicle_reason": vehicle["reason"]}
+            "ticks": sitl["ticks"], "flown_s": vehicle["flown_s"], "missed_answers": sitl["missed"],
+            "vehicle_reason": vehicle["reason"], "complete": vehicle["reason"] == "duration reached"}
 
 
 def print_table(r: dict) -> None:
@@ -105,7 +114,11 @@ def print_table(r: dict) -> None:
             continue
         print(f"  {name:<10}{g['rss_warm_mb']:18.1f}{g['rss_end_mb']:17.1f}{g['growth_mb']:13.2f}"
               f"{g['rate_mb_per_min']:15.3f}")
-    print(f"  ticks {r['ticks']}, answers missed {r['missed_answers']}; vehicle: {r['vehicle_reason']}")
+    print(f"  ticks {r['ticks']}, answers missed {r['missed_answers']}; vehicle: {r['vehicle_reason']} after "
+          f"{r['flown_s']:.0f} s")
+    if not r["complete"]:
+        print(f"  THE RUN ENDED EARLY: the vehicle flew {r['flown_s']:.0f} of {r['duration_s']:g} s; the figures "
+              "cover only that")
 
 
 def main(argv=None) -> int:
@@ -122,7 +135,7 @@ def main(argv=None) -> int:
         print(json.dumps(result, indent=2))
     else:
         print_table(result)
-    return 0
+    return 0 if result["complete"] else 1
 
 
 if __name__ == "__main__":
