@@ -35,7 +35,9 @@ from sitl.processes import free_port, stop_processes
 
 TAKEOFF, MISSION, RTL = 2, 4, 5
 """PX4's AUTO sub modes (px4_custom_mode.h), as flightstack/link/modes.py announces them"""
-SQUARE_ENU = [(22, 0, 0, 2.5), (16, 0, 0, 2.5), (16, 4, 0, 2.5), (16, 4, 4, 3.0), (21, 4, 4, 0.0)]
+SQUARE_ENU = [(22, 0, 0, 2.5), (16, 0, 0, 2.5), (16, 12, 0, 2.5), (16, 12, 12, 3.0), (21, 12, 12, 0.0)]
+"""(command, east, north, up): long enough legs that the pause and the resume each last several of the 1 Hz
+HEARTBEATs MAVProxy reads the mode from (with 4 m legs a resume on the last leg finished within one)"""
 
 
 def mission_file(path: Path) -> int:
@@ -96,8 +98,7 @@ def run_steps(console: Console, wp: Path, n: int) -> list[tuple[str, bool, str]]
         return found
 
     step("the vehicle is online", None, r"online system 1", 90)
-    step(f"wp load: {n} items accepted", f"wp load {wp}", r"(?s)Loaded \d+ waypoints.*?ACCEPTED|Sent all \d+ waypoints",
-         20)
+    step(f"wp load: {n} items accepted", f"wp load {wp}", r"MISSION_ACK: TYPE_MISSION: ACCEPTED", 20)
     step(f"wp list: {n} items listed back", "wp list", rf"Requesting {n} waypoints", 10)
     step("param fetch: the whole list", "param fetch", r"Received (\d+) parameters", 40)
     found = step("param show: an INT32 decoded as an integer (bytewise, as PX4)", "param show LOOP_DELAY_COMP",

@@ -52,8 +52,13 @@ Every refusal sends a STATUSTEXT (severity error, or warning for "busy") saying 
 MISSION_ACK with the fitting MAV_MISSION_RESULT; texts longer than STATUSTEXT's 50 characters go
 in chunks with the MAVLink 2 ``id``/``chunk_seq`` fields. A refusal keeps the previous mission.
 While a transaction runs, a transaction message from another partner gets MAV_MISSION_DENIED and
-the running one continues; a new MISSION_COUNT, MISSION_REQUEST_LIST or MISSION_CLEAR_ALL from
-the same partner replaces it. A mission type other than MAV_MISSION_TYPE_MISSION gets
+the running one continues; a new MISSION_COUNT or MISSION_CLEAR_ALL from the same partner replaces
+it, and so does a MISSION_REQUEST_LIST during a download. A MISSION_REQUEST_LIST from the uploading
+partner during its upload, or while the upload awaits the vehicle's verdict, is refused the same
+way and the upload goes on, as PX4 ignores it ("IGN REQUEST LIST: Busy",
+src/modules/mavlink/mavlink_mission.cpp, ``handle_mission_request_list``): a client that lists
+the mission as soon as it has sent the last item (MAVProxy's ``wp load`` then ``wp list``) would
+otherwise cancel its own upload while the vehicle plans it. A mission type other than MAV_MISSION_TYPE_MISSION gets
 MAV_MISSION_UNSUPPORTED.
 
 Where the spec leaves it open, decided here:
@@ -394,15 +399,21 @@ class MissionServer:
     # --- transactions -----------------------------------------------------------------------------------------------
 
     def _busy_for(self, src: Partner, kind: str, mission_type: int) -> list | None:
-        """DENIED for a transaction message from another partner while one runs; None when ``src`` may go on."""
+        """DENIED for a transaction message from another partner while one runs, and for a download request
+        from the uploading partner while its upload runs or awaits its verdict; None when ``src`` may go on."""
         t = self._transfer
-        if t is None or t.partner == src or kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+        if t is None or kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             return None
-        what = "download" if isinstance(t, _Download) else "upload"
-        return self._refuse(src, MissionRejection(
-            mavlink.MAV_MISSION_DENIED, None,
-            f"Mission {what} busy with {t.partner[0]}/{t.partner[1]}; try later."),
-            mission_type=mission_type, severity=mavlink.MAV_SEVERITY_WARNING)
+        uploading = isinstance(t, (_Upload, _Checking))
+        if t.partner == src:
+            if not (kind == "MISSION_REQUEST_LIST" and uploading):
+                return None
+            message = "Mission upload in progress: download refused; ask again after its ACK."
+        else:
+            message = f"Mission {'upload' if uploading else 'download'} busy with {t.partner[0]}/{t.partner[1]}; " \
+                      "try later."
+        return self._refuse(src, MissionRejection(mavlink.MAV_MISSION_DENIED, None, message),
+                            mission_type=mission_type, severity=mavlink.MAV_SEVERITY_WARNING)
 
     def _on_count(self, src: Partner, count: int, now_s: float) -> list:
         self._transfer = None  # a new transaction from the same partner replaces the running one

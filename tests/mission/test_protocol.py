@@ -236,6 +236,34 @@ def test_a_second_partner_is_denied_and_the_first_goes_on(server):
 
 
 @pytest.mark.timeout(10)
+def test_a_download_request_from_the_uploading_partner_does_not_cancel_its_upload():
+    """MAVProxy's `wp list` right after `wp load`: while the upload runs and while it awaits the vehicle's
+    verdict the request is refused (DENIED, a warning) and the upload lands; after its ACK the list is served."""
+    from flightstack.mission.protocol import Verdict
+
+    verdicts = iter([Verdict.PENDING])
+    server = MissionServer(check=lambda items: next(verdicts))
+    g = Gcs(server)
+    g.count(len(ITEMS))
+    g.item(ITEMS[0])
+    for out in (g.request_list(0.1), None):
+        if out is None:  # the second time: all items sent, the verdict pending
+            for it in ITEMS[1:]:
+                g.item(it, 0.2)
+            assert server.checking == ITEMS
+            out = g.request_list(0.3)
+        ack = ack_of(out)
+        assert (ack.type, ack.target_system, ack.target_component) == (mavlink.MAV_MISSION_DENIED, *GCS)
+        assert text_of(out) == "Mission upload in progress: download refused; ask again after its ACK."
+        assert {m.severity for m in out if m.get_type() == "STATUSTEXT"} == {mavlink.MAV_SEVERITY_WARNING}
+        if server.checking is None:
+            assert types(g.item(ITEMS[1], 0.15)) == ["MISSION_REQUEST_INT"]  # the upload goes on
+    assert ack_of(server.conclude(ITEMS, None, 0.5)).type == mavlink.MAV_MISSION_ACCEPTED
+    out = g.request_list(0.6)
+    assert types(out) == ["MISSION_COUNT"] and out[0].count == len(ITEMS)
+
+
+@pytest.mark.timeout(10)
 def test_refusals_keep_the_previous_mission(server):
     accepted(server)
     g = Gcs(server)
