@@ -150,6 +150,7 @@ enumeration's indices; disarm: needs the vehicle disarmed to change):
 | LQG_K_REF_X | REAL32 | 2 | (0, 100] | 1/s | yes |
 | LQG_K_REF_Y | REAL32 | 2 | (0, 100] | 1/s | yes |
 | LQG_K_REF_Z | REAL32 | 2 | (0, 100] | 1/s | yes |
+| LQG_KALMAN | INT32 | steady | 0..1 (steady, time-varying) |  | yes |
 | FBL_Q_X | REAL32 | 1000000 | (0, 1e+09] | 1/m^2 | yes |
 | FBL_Q_Y | REAL32 | 1000000 | (0, 1e+09] | 1/m^2 | yes |
 | FBL_Q_Z | REAL32 | 1000000 | (0, 1e+09] | 1/m^2 | yes |
@@ -228,6 +229,9 @@ def wire_to_int(wire: float) -> int:
 SECTIONS = ("loop", "flight", "telemetry", "weights", "failsafe", "system")
 SUCCESSIVE_INNER = ("rule", "lqr")
 """SUCC_INNER's choices: the inner gain by the thesis's rule (2.15) or by dlqr"""
+LQG_KALMAN = ("steady", "time-varying")
+"""LQG_KALMAN's choices, ``control.lqg.KALMAN_FILTERS`` in its order (a test checks): the stationary gain or
+filterpy's time-varying filter"""
 PLANNER_CHOICES = tuple(name or "auto" for name in PLANNER_NAMES)
 """LOOP_PLANNER's choices, config's PLANNER_NAMES with "auto" for "" (the mission's own planner)"""
 LQR_WEIGHT_MAX = 1e9
@@ -547,6 +551,8 @@ _WEIGHTS = MappingProxyType({
         _Weight("r", (("R_F", "1/N^2", "F - F_ref"), *_axes("R_TAU_", "1/(N m)^2", "tau - tau_ref")),
                 0.0, LQR_WEIGHT_MAX, "LQR weight on"),
         _Weight("k_ref", _axes("K_REF_", "1/s", ""), 0.0, 100.0, "k of v_ref, the position error's rate of return"),
+        _Weight("kalman", (("KALMAN", "", ""),), 0, 1, "the Kalman filter: its steady-state gain or filterpy's "
+                "time-varying filter", vector=False, lo_open=False, choices=LQG_KALMAN),
     )),
     "feedback_lin": ("FBL", (
         _Weight("q", _axes("Q_", "1/m^2", "e") + _axes("Q_V", "s^2/m^2", "e'") + _axes("Q_A", "s^4/m^2", "e''")

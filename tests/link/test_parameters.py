@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.config import CONTROLLER_NAMES, GCS_ACTIONS, PLANNER_NAMES, Config, LoopSettings, load_config
 from flightstack.control.feedback_lin import ERROR_NAMES
 from flightstack.control.geometric import Geometric
+from flightstack.control.lqg import KALMAN_FILTERS
 from flightstack.control.registry import CONTROLLERS, controller_class, make_controller
 from flightstack.link import parameter_table as table_module
 from flightstack.link.parameter_table import (
@@ -134,7 +135,7 @@ def test_every_controller_keyword_is_covered_element_by_element(table):
 @pytest.mark.timeout(60)
 def test_names_types_and_flags(table):
     names = [p.name for p in table]
-    assert len(names) == len(set(names)) == 110
+    assert len(names) == len(set(names)) == 111
     PX4_NAMES = {"MIS_TAKEOFF_ALT"}  # a client sets it by PX4's name (MAVSDK's set_takeoff_altitude)
     for p in table:
         assert len(p.name) <= 16 and p.name == p.name.upper()
@@ -182,7 +183,7 @@ def test_defaults_are_the_classes_defaults(table):
     for controller in ("successive", "lqg", "feedback_lin"):
         for keyword, default in controller_keywords(controller).items():
             got = [q.default for q in table if q.controller == controller and q.field == keyword]
-            if keyword == "inner":
+            if keyword in ("inner", "kalman"):
                 assert got == [0]
             elif keyword == "k_ref":
                 assert got == [default] * 3 == [2.0] * 3
@@ -329,7 +330,7 @@ def test_accepted_sets_make_the_settings_and_weights(store):
     assert store.set("FS_GCS_ACTION", "land") == (True, 2, "")
     assert store.loop_settings().gcs_action == "land"
     assert store.weights() == {"q": (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 0.1, 0.1, 0.1),
-                               "r": (1.0, 400.0, 400.0, 400.0), "k_ref": (2.0, 2.0, 2.0)}
+                               "r": (1.0, 400.0, 400.0, 400.0), "k_ref": (2.0, 2.0, 2.0), "kalman": "steady"}
     succ = store.weights("successive")
     assert succ == {"q": (100.0, 30.0, 100.0, 20.0, 100.0, 20.0), "r": (1.0, 1.0, 1.0), "rho": 0.2, "inner": "lqr",
                     "q_eta": (1e4, 1e2) * 3, "r_eta": (1.0, 1.0, 1.0)}
@@ -355,7 +356,7 @@ def test_default_weights_build_the_same_controllers_as_no_weights(store):
                           make_controller("lqg", vehicle, rate).K)
     a = make_controller("feedback_lin", vehicle, rate, **store.weights("feedback_lin"))
     b = make_controller("feedback_lin", vehicle, rate)
-    assert np.array_equal(a.K, b.K) and a.f_min == b.f_min and a.mass_gain is b.mass_gain is None
+    assert np.array_equal(a.K, b.K) and a.f_min == b.f_min and a.mass_tau_s is b.mass_tau_s is None
     a, b = make_controller("geometric", vehicle, rate, **store.weights("geometric")), Geometric(vehicle, rate)
     assert (a.kx, a.kv) == (b.kx, b.kv) and np.array_equal(a.kR, b.kR) and np.array_equal(a.kOmega, b.kOmega)
 
@@ -392,7 +393,7 @@ def test_allow_hook(store):
 def test_enum_round_trip(table):
     enums = [p for p in table if p.choices]
     assert {p.name for p in enums} == {"LOOP_CONTROLLER", "LOOP_PLANNER", "LOOP_DELAY_COMP", "SUCC_INNER",
-                                       "FS_GCS_ACTION", "FS_BAT_ACTION"}
+                                       "LQG_KALMAN", "FS_GCS_ACTION", "FS_BAT_ACTION"}
     for p in enums:
         for i, choice in enumerate(p.choices):
             assert p.from_field(p.to_field(i)) == i
@@ -403,6 +404,7 @@ def test_enum_round_trip(table):
     assert [p["LOOP_DELAY_COMP"].to_field(i) for i in range(2)] == [False, True]
     assert p["LOOP_DELAY_COMP"].check(True) == (1, "")
     assert [p["LOOP_CONTROLLER"].to_field(i) for i in range(4)] == list(CONTROLLERS)
+    assert p["LQG_KALMAN"].choices == KALMAN_FILTERS  # the LQG's own names, in its order
     store = ParameterStore()
     for i, name in enumerate(CONTROLLERS):
         assert store.set("LOOP_CONTROLLER", float(i))[0]
