@@ -170,11 +170,11 @@ def control_rows() -> dict[str, float]:
         rows[f"step_{name}_p99_us"] = s["step_us_p99"]
         rows[f"loop_{name}_rtf"] = s["real_time_factor"]
         pipe = ControlPipeline.following(make_controller(name, p, 250.0), traj)
-        c = pipe.controller
-        c.reset(c.estimate(m))
-        state, ref = c.estimate(m), pipe.references.at(1.004)
-        rows[f"stage_{name}_estimate_us"] = _median_us(lambda c=c: c.estimate(m), 1000)
-        rows[f"stage_{name}_predict_us"] = _median_us(lambda c=c, x=state, u=pipe.applied: c.predict(x, u, 0.004), 1000)
+        c, e = pipe.controller, pipe.estimator
+        pipe.reset(e.estimate(m))
+        state, ref = e.estimate(m), pipe.references.at(1.004)
+        rows[f"stage_{name}_estimate_us"] = _median_us(lambda e=e: e.estimate(m), 1000)
+        rows[f"stage_{name}_predict_us"] = _median_us(lambda e=e, x=state, u=pipe.applied: e.predict(x, u, 0.004), 1000)
         rows[f"stage_{name}_control_us"] = _median_us(lambda c=c, x=state, r=ref: c.control(x, r), 1000)
     rows["stage_mixer_us"] = _median_us(lambda: pipe.mixer.allocate(p.weight_n, np.array([0.01, -0.01, 0.002])), 2000)
     t0 = time.perf_counter()

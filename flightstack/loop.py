@@ -50,7 +50,6 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.control.pipeline import StageTimes
-from flightstack.estimation.direct import state_from_measurement
 from flightstack.histogram import LogHistogram
 from flightstack.link.ground import GroundLink
 from flightstack.link.hil import actuator_message, battery_status, encode, gps_fix, new_link, sensor_data
@@ -298,23 +297,24 @@ class VehicleLoop:
                 break
             self._started = True
             c0 = time.perf_counter_ns()
-            measured, commanded = state_from_measurement(m), []
+            estimate, commanded = v.estimate(m), []  # what the services, the executive and the controller see
+            ce = time.perf_counter_ns()
             if self.ground is not None:
                 now_s = time.monotonic()
                 gps, battery = pending.extras(m.time_usec)
-                commanded = self.ground.before_tick(m, measured, now_s, gps=gps, battery=battery)
+                commanded = self.ground.before_tick(m, estimate, now_s, gps=gps, battery=battery)
             cg = time.perf_counter_ns()
-            out = v.tick(m, measured)
+            out = v.tick(m, estimate)
             c1 = time.perf_counter_ns()
             msg = actuator_message(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed, lockstep=True)
             self.sock.sendto(encode(self.mav, msg), self.sitl)
             c2 = time.perf_counter_ns()
             if self.ground is not None:
-                self.ground.after_tick(m, measured, out, now_s)
+                self.ground.after_tick(m, estimate, out, now_s)
             c3 = time.perf_counter_ns()
             stages.add(link=self._decode_ns + c2 - c1)
             if self.ground is not None:
-                stages.add(gcs=cg - c0 + c3 - c2)
+                stages.add(gcs=cg - ce + c3 - c2)
             tick_us = (self._decode_ns + c3 - c0) / 1e3
             compute.add(tick_us)
             if self.ground is not None:

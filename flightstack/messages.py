@@ -171,6 +171,8 @@ class State:
     """their time derivative [rad/s], (3,)"""
     body_rate: np.ndarray
     """angular velocity Omega [rad/s], body FLU, (3,) (= W(theta, psi) euler_rate)"""
+    mass_kg: float | None = None
+    """the vehicle's mass [kg] as estimated online (``estimation/direct.py``), None: the model's"""
 
 
 @dataclass(frozen=True)

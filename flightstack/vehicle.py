@@ -1,9 +1,13 @@
 """One tick of the vehicle's logic, without I/O or clock: flight executive, then control or motors off.
 
-Per sample: the executive (``mission/flight.py``) makes its automatic transitions from
-the measured state; in a flying mode the control pipeline computes the rotor commands
-for one period later (``control/pipeline.py``), otherwise the motors are commanded to
-stop. The wiring (``loop.py``) feeds samples in and sends the output; tests feed the
+Per sample: the estimate first (``estimate``), then the executive (``mission/flight.py``)
+makes its automatic transitions from it; in a flying mode the control pipeline computes
+the rotor commands for one period later from the same estimate (``control/pipeline.py``),
+otherwise the motors are commanded to stop. In flight the estimate is the pipeline's
+estimator's (a Kalman filter for ``lqg``); on the ground, with the rotors stopped and the
+vehicle resting on its feet where no flight model holds, it is the measurement read
+directly, and the estimator starts from it at takeoff (that sample's estimate is the
+measurement's; the next one is the estimator's first step). The wiring (``loop.py``) feeds samples in and sends the output; tests feed the
 same class from an in-process plant.
 
 The controller starts from the measured state on the tick the vehicle starts flying:
@@ -53,12 +57,19 @@ class Vehicle:
     def mode(self) -> Mode:
         return self.executive.mode
 
-    def tick(self, measurement: SensorData, measured: State | None = None) -> TickOutput:
-        """``measured``: the state read directly from ``measurement``, if the caller has it already."""
+    def estimate(self, measurement: SensorData) -> State:
+        """The state this sample gives, for the executive and the controller alike (module docstring); call it
+        once per sample and pass it to ``tick``."""
+        if self._flying:
+            return self.pipeline.estimate(measurement)
+        return state_from_measurement(measurement)
+
+    def tick(self, measurement: SensorData, estimate: State | None = None) -> TickOutput:
+        """``estimate``: this sample's ``estimate()``, if the caller has asked for it already."""
         ex, p = self.executive, self.pipeline
         was = ex.mode
-        measured = measured if measured is not None else state_from_measurement(measurement)
-        transitions = tuple(ex.update(measured, measurement.time_usec))
+        state = estimate if estimate is not None else self.estimate(measurement)
+        transitions = tuple(ex.update(state, measurement.time_usec))
         apply_usec = measurement.time_usec + p.period_usec
         if not ex.mode.airborne:
             self._flying = False
@@ -66,7 +77,7 @@ class Vehicle:
         if not self._flying:
             on_rotors = was.airborne  # started in the air: hovering; from the ground: rotors stopped
             wrench = None if on_rotors else (0.0, np.zeros(3))
-            p.reset(measured, wrench)
-            self._flying = True
-        cmd = p.tick(measurement)
+            p.reset(state, wrench)
+            self._flying = True  # the estimator starts at this sample's state: the next sample is its first step
+        cmd = p.tick(measurement, state)
         return TickOutput(cmd.time_usec, cmd.rotor_speed, True, ex.mode, cmd.saturated, transitions)

@@ -40,7 +40,7 @@ leaves [0, 4 f_max] (its first priority; roll, pitch and yaw give way first). So
 stays the thrust actually applied as long as it is kept in that range: when F reaches
 a bound it is clamped there and an F_dot pushing outwards is zeroed (anti-windup).
 Torque saturation needs nothing: eta and eta_dot are measured, not integrated here.
-The pipeline reports the applied wrench only to ``predict`` (delay compensation on),
+The pipeline reports the applied wrench to the estimator stage, not to the controller,
 so the controller does not rely on it. The F state is the thrust *command*; the true
 thrust effect on the vehicle is not measured, so a mass error is not seen by e_xi''
 (see ``FeedbackLinearization`` on the steady offset this leaves).
@@ -53,7 +53,7 @@ snap from the tilt (a graceful loss, where holding the last command would leave 
 attitude loop open). u_f and F(x) keep the true F. cos(theta) = 0 is the Euler angles' own
 singularity, where the estimator already refuses (``euler_rate_from_body_rate``).
 
-**Delay compensation.** The base predictor (``Controller.predict``) propagates the
+**Delay compensation.** The estimator's predictor (``estimation/base.py``) propagates the
 measured state by one period under the applied wrench; F and F_dot are already at t_k
 (they were advanced when the previous command was made). Under a mass error the
 predictor's velocity is off by (F/m - F/m_true) dt, which adds to the steady offset
@@ -62,11 +62,10 @@ predictor's velocity is off by (F/m - F/m_true) dt, which adds to the steady off
 **Reset.** F = m g (hover), F_dot = 0.
 
 **Option beyond ERRATA 10: online mass from the accelerometer** (``mass_tau_s``, off by
-default). The IMU measures the specific force along body z, f_z = F_true / m_true: per
-newton of the thrust the rotors held at the sample (the command of two ticks back: the
-one computed last tick is applied from t_k only), f_z / F is a sample of 1 / m. Low-passed
-with time constant ``mass_tau_s`` (and kept within ``MASS_RANGE`` of the model), it
-replaces the model's 1 / m in xi'', xi''', F(x), G(x) and the predictor. At rest the
+default). The estimator stage (``estimation/direct.py``) estimates 1 / m from the IMU's
+specific force along body z per newton of the thrust the actuators held at the sample,
+low-passed with time constant ``mass_tau_s``; the estimate's ``mass_kg`` replaces the
+model's 1 / m in xi'', xi''', F(x), G(x) and the predictor. At rest the
 estimate is exact whatever the true thrust, so e_xi'' is the true acceleration error, 0,
 and v = 0 forces e_xi = 0: the two thrust integrators then act as integral action on
 position. That is presumably what the thesis's simulation had (the plant's own
@@ -80,16 +79,15 @@ ramp, where the 4 m/s spiral with mass and inertia +50 % needs most of the rotor
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import replace
 
 import numpy as np
 
 from flightstack.control.base import Controller, Wrench
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh
 from flightstack.control.feedback_lin_model import OutputDerivatives, output_derivatives, solve_decoupling
-from flightstack.messages import Reference, SensorData, State
-from flightstack.model.attitude import rotation_from_euler, wrap_angle
+from flightstack.estimation.direct import DirectEstimator
+from flightstack.messages import Reference, State
+from flightstack.model.attitude import wrap_angle
 from flightstack.model.dynamics import torque_from_euler
 from flightstack.params import VehicleParams
 
@@ -120,9 +118,6 @@ translational chain gets (continuous-time) poles -3.2 +- 5.6j and -4.8 +- 1.1j r
 (gains 1000, 551, 127, 16.0), yaw -3.4 and -9.4 rad/s."""
 DEFAULT_R = (1.0, 1.0, 1.0, 1.0)
 """weights on v = (snap [s^8/m^2] per axis, yaw acceleration [s^4/rad^2])"""
-MASS_RANGE = (0.5, 2.0)
-"""the online mass estimate stays within these multiples of the model's mass"""
-
 
 class FeedbackLinearization(Controller):
     """Feedback linearization with dynamic extension (module docstring).
@@ -159,50 +154,25 @@ class FeedbackLinearization(Controller):
         """the collective thrust the mixer passes unchanged [N]"""
         if mass_tau_s is not None and not (math.isfinite(mass_tau_s) and mass_tau_s > 0):
             raise ValueError(f"mass_tau_s must be a positive time [s] or None, got {mass_tau_s!r}")
-        self.mass_gain = None if mass_tau_s is None else 1.0 - math.exp(-self.period_s / mass_tau_s)
-        """low-pass gain per tick of the online mass estimate, None when it is off"""
+        self.mass_tau_s = mass_tau_s
+        """time constant of the online mass estimate [s], None when it is off"""
         self.inertia = params.inertia_kg_m2
         self.reset(None)
 
     def reset(self, state: State | None) -> None:
-        """F = m g (hover), F_dot = 0; the mass estimate back to the model's."""
+        """F = m g (hover), F_dot = 0."""
         self.thrust_n = self.params.weight_n
         """F [N], controller state: the thrust at the start of the period being commanded"""
         self.thrust_rate_n_s = 0.0
         """F_dot [N/s], controller state"""
-        self.inv_mass = 1.0 / self.params.mass_kg
-        """1 / m [1/kg] the controller uses (the model's, or the online estimate)"""
-        self._sent = deque([self.params.weight_n] * 2, maxlen=2)
-        """the thrusts sent by the last two ticks [N], oldest first"""
         self.last_v = np.zeros(4)
         """v of the last tick (for inspection)"""
         self.last_u = np.zeros(4)
         """u_new = (u_f [N/s^2], eta_ddot [rad/s^2]) of the last tick"""
 
-    @property
-    def mass_kg(self) -> float:
-        """The mass the controller uses now [kg]."""
-        return 1.0 / self.inv_mass
-
-    def estimate(self, measurement: SensorData) -> State:
-        state = super().estimate(measurement)
-        held = self._sent[0]  # the thrust the rotors held when the sample was taken
-        if self.mass_gain is not None and held > self.f_min:
-            sample = float(measurement.accel[2]) / held  # body-z specific force per newton: 1 / m
-            inv = self.inv_mass + self.mass_gain * (sample - self.inv_mass)
-            lo, hi = MASS_RANGE
-            m = self.params.mass_kg
-            self.inv_mass = min(max(inv, 1.0 / (hi * m)), 1.0 / (lo * m))
-        return state
-
-    def predict(self, state: State, wrench: Wrench, dt_s: float) -> State:
-        """The base predictor (model mass), corrected to the estimated mass when that is on."""
-        out = super().predict(state, wrench, dt_s)
-        if self.mass_gain is None:
-            return out
-        b = rotation_from_euler(state.euler)[:, 2]
-        da = wrench[0] * (self.inv_mass - 1.0 / self.params.mass_kg) * b
-        return replace(out, pos=out.pos + 0.5 * da * dt_s**2, vel=out.vel + da * dt_s)
+    def estimator(self) -> DirectEstimator:
+        """The measurement read directly; with ``mass_tau_s`` the online mass estimate, skipped below ``f_min``."""
+        return DirectEstimator(self.params, self.period_s, mass_tau_s=self.mass_tau_s, min_thrust_n=self.f_min)
 
     def steady_offset(self, holding_thrust_n: float, delay_compensation: bool = True) -> float:
         """Settled e_z [m] with the model's mass when ``holding_thrust_n`` holds the vehicle at rest (level)."""
@@ -215,7 +185,7 @@ class FeedbackLinearization(Controller):
     def error(self, state: State, reference: Reference) -> tuple[np.ndarray, OutputDerivatives]:
         """e (14,) in ``ERROR_NAMES`` order and the model's output derivatives at this state."""
         s = reference.sample
-        od = output_derivatives(self.mass_kg, self.params.gravity_m_s2, state.euler, state.euler_rate,
+        od = output_derivatives(_mass(self, state), self.params.gravity_m_s2, state.euler, state.euler_rate,
                                 self.thrust_n, self.thrust_rate_n_s)
         e = np.empty(N_ERROR)
         e[0:3] = state.pos - s.pos
@@ -234,7 +204,7 @@ class FeedbackLinearization(Controller):
         v[3] = s.yaw_acc
         v -= self.K @ e  # (2.58)
         thrust_in_G = max(self.thrust_n, self.f_min)  # the singularity guard
-        u = solve_decoupling(self.mass_kg, od.direction, thrust_in_G, v - od.drift)  # (2.65)
+        u = solve_decoupling(_mass(self, state), od.direction, thrust_in_G, v - od.drift)  # (2.65)
         torque, _, _ = torque_from_euler(self.inertia, state.euler, state.euler_rate, u[1:])
         self.last_v, self.last_u = v, u
         return self._advance_thrust(float(u[0])), torque
@@ -251,5 +221,9 @@ class FeedbackLinearization(Controller):
         elif F_next <= lo:
             F_next, F_dot_next = lo, max(F_dot_next, 0.0)
         self.thrust_n, self.thrust_rate_n_s = F_next, F_dot_next
-        self._sent.append(mean)
         return mean
+
+
+def _mass(controller: Controller, state: State) -> float:
+    """The mass [kg] the law uses: the estimate's when it carries one, else the model's."""
+    return controller.params.mass_kg if state.mass_kg is None else state.mass_kg

@@ -47,20 +47,11 @@ its torque block is W(0, psi_0)^-1 J^-1 = J^-1 N(psi_0) with N = J W(0, psi_0)^-
 coordinates: tau - tau_ref = N(psi_ref)^-1 (-K delta^x)_tau in the control law and
 N(psi_ref) (tau - tau_ref) into the filter. At psi_ref = 0 (the thesis's runs) N = I.
 
-**Estimation and the one-step delay (``estimation/kalman.py``).** Per tick the pipeline
-calls ``estimate`` (measurement taken at t_{k-1}), then ``predict`` if the delay
-compensation is on, then ``control`` (reference at t_k). The filter's time update
-happens exactly once per tick, inside ``estimate``: from its posterior at t_{k-2} with
-the wrench held over [t_{k-2}, t_{k-1}], then the measurement update at t_{k-1}.
-``predict`` does not touch the filter: it returns the time update's mean from t_{k-1} to
-t_k under the wrench it is given (the linear model of the filter, its reference moved
-on by its own derivatives) and remembers that wrench, which is the one the *next*
-``estimate`` needs. The pipeline also tells it, through ``applied`` after every mixer
-call, what the actuators hold; that overrides the rest. Called without a pipeline,
-``control``'s own record stands in: the request passed through a ``Mixer`` of the same
-parameters, i.e. what the rotors were told to produce.
-The reference at each measurement time comes from ``control``'s argument one tick
-earlier (the reference at its apply time t_k is the one at the next measurement's time).
+**Estimation and the one-step delay.** The estimator is the pipeline's first stage, built by
+``estimator()``: the Kalman filter of (2.42) (``estimation/kalman.py``) fed by the pipeline with
+what the actuators held and the reference aimed at (``estimation/hover_kalman.py``: one time
+update per measurement, the delay compensation as the time update's mean). ``control`` is a
+function of (state, reference) alone.
 """
 
 from __future__ import annotations
@@ -68,8 +59,10 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
-from flightstack.control.base import Controller, Wrench, model_accelerations, predict_state
+from flightstack.control.base import Controller
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh, zoh
+from flightstack.estimation.base import Wrench, model_accelerations
+from flightstack.estimation.hover_kalman import KalmanEstimator, yaw_map
 from flightstack.estimation.kalman import (
     ATT,
     N_INPUT,
@@ -87,15 +80,7 @@ from flightstack.estimation.kalman import (
     output_matrix,
 )
 from flightstack.estimation.noise import SensorNoise
-from flightstack.messages import Reference, SensorData, State
-from flightstack.model.attitude import (
-    body_rate_from_euler_rate,
-    euler_from_quat,
-    euler_rate_from_body_rate,
-    euler_rate_matrix,
-    wrap_angle,
-)
-from flightstack.model.mixer import Mixer
+from flightstack.messages import Reference, State
 from flightstack.params import VehicleParams
 
 DEFAULT_Q = (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 0.1, 0.1, 0.1)
@@ -206,113 +191,28 @@ class LQG(Controller):
         if radius >= 1.0:
             raise ValueError(f"tracking closed loop A~d - B~d K T unstable (spectral radius {radius:.6f}): lower k_ref")
 
-        # the Kalman filter (2.42)
+        # the Kalman filter (2.42), built by estimator()
         self.period_usec = round(self.period_s * 1e6)
         self.R_meas = measurement_covariance(noise)
-        self.filter = DeviationKalmanFilter(self.A_aug, self.B_aug, self.process_noise.density(), self.R_meas,
-                                            self.period_usec, steady=kalman == "steady")
+        self.kalman = kalman
         self.inertia = params.inertia_kg_m2
         self.inertia_inv = np.linalg.inv(self.inertia)
-        self.mixer = Mixer(params)
-        self._hover: Wrench = (params.weight_n, np.zeros(3))
-        self._applied: dict[int, Wrench] = {}
-        self._told: set[int] = set()
-        self._request: tuple[int, float, np.ndarray] | None = None
-        self._next_ref: tuple[int, ReferencePoint] | None = None
-        self._meas_usec: int | None = None
 
-    # --- the yaw coordinates of the torque channel ------------------------------------
     def yaw_map(self, yaw: float) -> np.ndarray:
-        """N(psi) = J W(0, psi)^-1 J^-1: body torque -> the torque of the psi = 0 model (W(0, psi) is orthogonal)."""
-        return self.inertia @ euler_rate_matrix(0.0, yaw).T @ self.inertia_inv
+        """N(psi) = J W(0, psi)^-1 J^-1: body torque -> the torque of the psi = 0 model."""
+        return yaw_map(self.inertia, self.inertia_inv, yaw)
 
-    def input_deviation(self, wrench: Wrench, ref: ReferencePoint) -> np.ndarray:
-        """delta~u (2.42) of an applied wrench, relative to ``ref``, in the psi = 0 coordinates."""
-        thrust, torque = wrench
-        du = np.empty(N_INPUT)
-        du[0] = thrust - ref.u[0]
-        du[1:] = self.yaw_map(ref.yaw) @ (np.asarray(torque, float) - ref.u[1:])
-        return du
-
-    # --- filter bookkeeping ------------------------------------------------------------
-    def applied(self, time_usec: int, wrench: Wrench) -> None:
-        """Hook: the actuators hold ``wrench`` from ``time_usec`` (until the next one); overrides the own record."""
-        self._applied[int(time_usec)] = (float(wrench[0]), np.asarray(wrench[1], float))
-        self._told.add(int(time_usec))
-
-    def _applied_at(self, time_usec: int) -> Wrench:
-        """The wrench in force at ``time_usec``: the latest applied at or before it (the hover before any)."""
-        if self._request is not None:  # a request nobody reported as applied: what the mixer makes of it
-            apply_usec, thrust, torque = self._request
-            self._request = None
-            if apply_usec not in self._told:
-                out = self.mixer.allocate(thrust, torque)
-                self._applied[apply_usec] = (out.thrust, out.torque)
-        held = [key for key in self._applied if key <= time_usec]
-        if not held:
-            return self._hover
-        latest = max(held)
-        for key in held:
-            if key < latest:
-                del self._applied[key]
-                self._told.discard(key)
-        return self._applied[latest]
-
-    def _initial_covariance(self) -> np.ndarray:
+    def initial_covariance(self) -> np.ndarray:
+        """The time-varying filter's covariance at a start: the measurement's, and the Euler rates' from the
+        rate noise (at least 0.05 rad/s)."""
         rate_std = max(getattr(self.noise, "rate_std_rad_s", 0.0), 0.05)
         return np.diag(np.concatenate([np.diag(self.R_meas), np.full(3, rate_std**2)]))
 
-    def _start(self, x: np.ndarray, time_usec: int) -> None:
-        ref = ReferencePoint.hover(x[POS], float(x[YAW]), self.params.weight_n)
-        self.filter.initialize(x, self._initial_covariance(), ref, time_usec)
-        self._applied.clear()
-        self._told.clear()
-        self._request = None
-        self._next_ref = None
-        self._meas_usec = None
-
-    def reset(self, state: State) -> None:
-        """Start the filter at ``state`` (relative to the hover trim there, until a reference arrives)."""
-        self._start(np.concatenate([state.pos, state.vel, state.euler, state.euler_rate]), state.time_usec)
-
-    def _state(self, x: np.ndarray, time_usec: int) -> State:
-        euler = x[ATT].copy()
-        euler[2] = float(wrap_angle(euler[2]))
-        return State(int(time_usec), x[POS].copy(), x[VEL].copy(), euler, x[RATE].copy(),
-                     body_rate_from_euler_rate(euler, x[RATE]))
-
-    def estimate(self, measurement: SensorData) -> State:
-        """Filter step: time update to the measurement's time (once), then the measurement update (2.42)."""
-        m = measurement
-        euler = euler_from_quat(np.asarray(m.quat, float))
-        y = np.concatenate([m.pos, m.vel, euler])
-        t = int(m.time_usec)
-        f = self.filter
-        if not f.initialized:
-            rate = euler_rate_from_body_rate(euler, np.asarray(m.body_rate, float))
-            self._start(np.concatenate([y, rate]), t)
-        dt = t - f.time_usec
-        if dt < 0:
-            raise ValueError(f"measurement at {t} us is older than the filter's state at {f.time_usec} us")
-        if dt > 0:
-            u = self._applied_at(f.time_usec)
-            new_ref = self._next_ref[1] if self._next_ref is not None and self._next_ref[0] == t else None
-            f.time_update(self.input_deviation(u, f.ref), dt, new_ref)
-        f.measurement_update(y)
-        self._meas_usec = t
-        return self._state(f.mean, t)
-
-    def predict(self, state: State, wrench: Wrench, dt_s: float) -> State:
-        """Delay compensation: the filter's time update of the mean under ``wrench`` over dt_s (filter unchanged)."""
-        f = self.filter
-        dt_usec = round(dt_s * 1e6)
-        if not f.initialized or state.time_usec != f.time_usec:
-            return predict_state(self.params, state, wrench, dt_s)  # not the filter's estimate
-        self.applied(f.time_usec, wrench)  # held over [t_{k-1}, t_k]: what the next estimate's time update needs
-        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
-        dev = difference(x, f.ref.x)  # the filter's deviation when ``state`` is its estimate
-        x_next = f.propagated(self.input_deviation(wrench, f.ref), dt_usec, dev)
-        return self._state(x_next, state.time_usec + dt_usec)
+    def estimator(self) -> KalmanEstimator:
+        """A new Kalman filter of (2.42) as the pipeline's estimator stage."""
+        kf = DeviationKalmanFilter(self.A_aug, self.B_aug, self.process_noise.density(), self.R_meas,
+                                   self.period_usec, steady=self.kalman == "steady")
+        return KalmanEstimator(self.params, kf, self.initial_covariance())
 
     # --- the control law (2.40, 2.41) ---------------------------------------------------
     def control(self, state: State, reference: Reference) -> Wrench:
@@ -321,8 +221,4 @@ class LQG(Controller):
         du = -self.KT @ difference(x, ref.x)  # -K T delta~x = -K delta^x
         thrust = float(reference.thrust + du[0])
         torque = reference.torque + np.linalg.solve(self.yaw_map(ref.yaw), du[1:])
-        if self._meas_usec is not None:
-            apply_usec = self._meas_usec + self.period_usec
-            self._next_ref = (apply_usec, ref)
-            self._request = (apply_usec, thrust, torque)  # mixed only if no applied() report comes
         return thrust, torque

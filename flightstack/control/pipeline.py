@@ -4,9 +4,16 @@ At tick k the vehicle holds the measurement taken at t_{k-1}; the command it com
 now is applied at t_k and held to t_{k+1} (one sample of computation delay, zero-order
 hold, chapter 4). Per tick::
 
-    estimate(measurement at t_{k-1})
-      -> predict to t_k under the command applied meanwhile   (if delay compensation is on)
-      -> reference at t_k -> controller -> mixer (per-rotor limits) -> Command(t_k)
+    estimate(measurement at t_{k-1})                          the estimator
+      -> predict to t_k under the command applied meanwhile   the estimator (if delay compensation is on)
+      -> reference at t_k -> control -> mix (per-rotor limits) -> Command(t_k)
+      -> applied(t_k, the mixer's wrench, the reference)      back to the estimator
+
+The estimator is a stage of its own (``estimation/base.py``), made by the controller
+(``Controller.estimator()``: the design says which one it assumes) and owned here: it is
+told the applied command explicitly, and its estimate is the one the flight executive's
+mode logic sees as well (``vehicle.py`` asks for it with ``estimate`` before the tick and
+passes it back in). ``control`` is a function of (state, reference).
 
 Without compensation the controller takes the estimate at t_{k-1} as if it were current.
 The references for the whole trajectory are computed once, in one vectorized pass at the
@@ -22,7 +29,8 @@ from typing import Protocol
 
 import numpy as np
 
-from flightstack.control.base import Controller, Wrench
+from flightstack.control.base import Controller
+from flightstack.estimation.base import Estimator, Wrench
 from flightstack.histogram import LogHistogram
 from flightstack.messages import Command, FlatSample, Reference, SensorData, State
 from flightstack.model.flatness import FlatnessMap
@@ -72,7 +80,10 @@ class ReferenceSource(Protocol):
 
 
 class ControlPipeline:
-    """A controller, its reference and the mixer, ticking at the controller's rate.
+    """A controller, its estimator, its reference and the mixer, ticking at the controller's rate.
+
+    Setting ``controller`` (a rebuilt one, a parameter change in flight) gives the pipeline that
+    controller's new estimator.
 
     ``references`` is anything with ``at(time_s)``: a ``ReferenceTable`` of one trajectory
     (``following``), or the flight executive, whose phases change during a flight. It may
@@ -81,7 +92,7 @@ class ControlPipeline:
 
     def __init__(self, controller: Controller, references: ReferenceSource | None = None, *,
                  delay_compensation: bool = True, mixer: Mixer | None = None):
-        self.controller = controller
+        self.controller = controller  # and its estimator
         self.mixer = mixer if mixer is not None else Mixer(controller.params)
         self.flatness = FlatnessMap(controller.params, self.mixer)
         self.references = references
@@ -90,6 +101,15 @@ class ControlPipeline:
         p = controller.params
         self.applied: Wrench = (p.weight_n, np.zeros(3))  # what the actuators hold now
         self.stage_times: StageTimes | None = None
+
+    @property
+    def controller(self) -> Controller:
+        return self._controller
+
+    @controller.setter
+    def controller(self, controller: Controller) -> None:
+        self._controller = controller
+        self.estimator: Estimator = controller.estimator()
 
     @classmethod
     def following(cls, controller: Controller, trajectory: Trajectory, *, delay_compensation: bool = True,
@@ -103,20 +123,31 @@ class ControlPipeline:
         return ReferenceTable(trajectory, self.flatness, self.controller.rate_hz, tail_s)
 
     def reset(self, state: State, wrench: Wrench | None = None) -> None:
+        """Start controller and estimator at ``state``, with ``wrench`` (default: the one held now) in force."""
         self.controller.reset(state)
         if wrench is not None:
             self.applied = wrench
+        self.estimator.reset(state, self.applied)
 
-    def tick(self, measurement: SensorData) -> Command:
-        """The command to apply one period after ``measurement`` was taken.
+    def estimate(self, measurement: SensorData) -> State:
+        """The estimator's state at ``measurement``'s time (its one step for this measurement: pass the result
+        to ``tick``). With ``stage_times`` set its wall time is recorded."""
+        t0 = time.perf_counter_ns() if self.stage_times else 0
+        state = self.estimator.estimate(measurement)
+        if self.stage_times:
+            self.stage_times.add(estimate=time.perf_counter_ns() - t0)
+        return state
+
+    def tick(self, measurement: SensorData, estimate: State | None = None) -> Command:
+        """The command to apply one period after ``measurement`` was taken; ``estimate`` the estimator's state
+        for it when the caller asked for it already (``estimate``), so the estimator steps once per measurement.
 
         With ``stage_times`` set (a StageTimes), the wall time of each stage is recorded."""
         c, clock = self.controller, self.stage_times
-        t0 = time.perf_counter_ns() if clock else 0
-        state = c.estimate(measurement)
+        state = self.estimate(measurement) if estimate is None else estimate
         t1 = time.perf_counter_ns() if clock else 0
         if self.delay_compensation:
-            state = c.predict(state, self.applied, c.period_s)
+            state = self.estimator.predict(state, self.applied, c.period_s)
         t2 = time.perf_counter_ns() if clock else 0
         apply_usec = measurement.time_usec + self.period_usec
         reference = self.references.at(apply_usec * 1e-6)
@@ -125,10 +156,9 @@ class ControlPipeline:
         t4 = time.perf_counter_ns() if clock else 0
         out = self.mixer.allocate(thrust, torque)
         self.applied = (out.thrust, out.torque)
-        c.applied(apply_usec, self.applied)
+        self.estimator.applied(apply_usec, self.applied, reference)
         if clock:
-            clock.add(estimate=t1 - t0, predict=t2 - t1, reference=t3 - t2, control=t4 - t3,
-                      mixer=time.perf_counter_ns() - t4)
+            clock.add(predict=t2 - t1, reference=t3 - t2, control=t4 - t3, mixer=time.perf_counter_ns() - t4)
         return Command(apply_usec, out.thrust, out.torque, out.rotor_speed, out.saturated)
 
 

@@ -3,15 +3,31 @@
 Position and velocity as measured; the Euler angles from the measured quaternion; the
 Euler rates from the measured body rate through W^-1 (ERRATA 2). No filtering: the
 controllers that take it (successive, feedback_lin, geometric) assume full state
-measurement, as the thesis does; ``lqg`` carries its own Kalman filter instead.
+measurement, as the thesis does; ``lqg`` has its Kalman filter (``hover_kalman.py``).
+
+**Online mass from the accelerometer** (``mass_tau_s``, off by default; feedback
+linearization's option). The IMU measures the specific force along body z,
+f_z = F_true / m_true: per newton of the thrust the actuators held just before the
+sample (the mixer's output the pipeline reported, ``applied``), f_z / F is a sample of
+1 / m. Low-passed with time constant ``mass_tau_s`` and kept within ``MASS_RANGE`` of the
+model's mass, it is the ``mass_kg`` of every estimate, which the predictor and a controller
+that reads it use in place of the model's. Samples are skipped while the held thrust is
+below ``min_thrust_n`` (rotors stopped, free fall), where f_z / F says nothing.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from flightstack.messages import SensorData, State
+from flightstack.estimation.base import Estimator, Wrench
+from flightstack.messages import Reference, SensorData, State
 from flightstack.model.attitude import euler_from_quat, euler_rate_from_body_rate
+from flightstack.params import VehicleParams
+
+MASS_RANGE = (0.5, 2.0)
+"""the online mass estimate stays within these multiples of the model's mass"""
 
 
 def state_from_measurement(m: SensorData) -> State:
@@ -19,3 +35,56 @@ def state_from_measurement(m: SensorData) -> State:
     body_rate = np.asarray(m.body_rate, dtype=float)
     return State(m.time_usec, np.asarray(m.pos, float), np.asarray(m.vel, float), euler,
                  euler_rate_from_body_rate(euler, body_rate), body_rate)
+
+
+class DirectEstimator(Estimator):
+    """The measurement read directly, the model's predictor; with ``mass_tau_s`` [s] > 0 the online mass
+    estimate (module docstring) from ``period_s``'s samples, skipped below ``min_thrust_n`` [N]."""
+
+    def __init__(self, params: VehicleParams, period_s: float, *, mass_tau_s: float | None = None,
+                 min_thrust_n: float = 0.0):
+        super().__init__(params)
+        if mass_tau_s is not None and not (math.isfinite(mass_tau_s) and mass_tau_s > 0):
+            raise ValueError(f"mass_tau_s must be a positive time [s] or None, got {mass_tau_s!r}")
+        self.mass_gain = None if mass_tau_s is None else 1.0 - math.exp(-period_s / mass_tau_s)
+        """low-pass gain per sample of the online mass estimate, None when it is off"""
+        self.min_thrust_n = float(min_thrust_n)
+        self._held: list[tuple[int, float]] = []
+        self.reset(None, (params.weight_n, np.zeros(3)))
+
+    def reset(self, state: State | None, wrench: Wrench) -> None:
+        """The mass estimate back to the model's; ``wrench`` held from ``state``'s time."""
+        self.inv_mass = 1.0 / self.params.mass_kg
+        """1 / m [1/kg] of the estimate (the model's, or the online estimate)"""
+        self._held = [(-1 if state is None else int(state.time_usec) - 1, float(wrench[0]))]
+
+    @property
+    def mass_kg(self) -> float:
+        return 1.0 / self.inv_mass
+
+    def applied(self, time_usec: int, wrench: Wrench, reference: Reference) -> None:
+        if self.mass_gain is not None:
+            self._held.append((int(time_usec), float(wrench[0])))
+
+    def _thrust_before(self, time_usec: int) -> float:
+        """The thrust held just before ``time_usec``: the latest applied before it (older records dropped)."""
+        held = self._held
+        i = len(held) - 1
+        while i > 0 and held[i][0] >= time_usec:
+            i -= 1
+        del held[:i]
+        return held[0][1]
+
+    def estimate(self, measurement: SensorData) -> State:
+        state = state_from_measurement(measurement)
+        if self.mass_gain is None:
+            return state
+        held = self._thrust_before(measurement.time_usec)
+        if held > self.min_thrust_n:
+            sample = float(measurement.accel[2]) / held  # body-z specific force per newton: 1 / m
+            inv = self.inv_mass + self.mass_gain * (sample - self.inv_mass)
+            lo, hi = MASS_RANGE
+            m = self.params.mass_kg
+            self.inv_mass = min(max(inv, 1.0 / (hi * m)), 1.0 / (lo * m))
+        return State(state.time_usec, state.pos, state.vel, state.euler, state.euler_rate, state.body_rate,
+                     self.mass_kg)

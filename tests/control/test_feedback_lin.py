@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from flightstack.control.base import model_accelerations
 from flightstack.control.feedback_lin import ERROR_NAMES, FeedbackLinearization, error_system
 from flightstack.control.feedback_lin_model import (
     decoupling_matrix,
@@ -16,6 +15,7 @@ from flightstack.control.feedback_lin_model import (
     thrust_direction,
 )
 from flightstack.control.registry import make_controller
+from flightstack.estimation.base import model_accelerations
 from flightstack.messages import FlatSample, SensorData, State
 from flightstack.model.attitude import body_rate_from_euler_rate, quat_from_euler, rotation_from_euler
 from flightstack.model.dynamics import euler_acc_from_torque
@@ -202,7 +202,7 @@ def test_reset_starts_at_hover_thrust():
     c = FeedbackLinearization(P, RATE_HZ)
     c.thrust_n, c.thrust_rate_n_s = 1.0, 5.0
     c.reset(state_of([0, 0, 1], [0, 0, 0], [0, 0, 0], [0, 0, 0]))
-    assert c.thrust_n == P.weight_n and c.thrust_rate_n_s == 0.0 and c.mass_kg == M
+    assert c.thrust_n == P.weight_n and c.thrust_rate_n_s == 0.0
     thrust, torque = c.control(state_of([0, 0, 2], [0, 0, 0], [0, 0, 0], [0, 0, 0]), hover_reference())
     assert thrust == pytest.approx(P.weight_n) and np.allclose(torque, 0.0)  # at rest on the reference
 
@@ -233,17 +233,41 @@ def test_constructor_checks_and_registry():
 
 
 def test_mass_estimate_from_the_accelerometer_converges():
-    c = FeedbackLinearization(P, RATE_HZ, mass_tau_s=0.5)
-    off = FeedbackLinearization(P, RATE_HZ)
+    c = FeedbackLinearization(P, RATE_HZ, mass_tau_s=0.5).estimator()
+    off = FeedbackLinearization(P, RATE_HZ).estimator()
     z = np.zeros(3)
     q = quat_from_euler(z)
+    hover = (P.weight_n, z)
+    for e in (c, off):
+        e.reset(state_of(z, z, z, z), hover)
     # a vehicle 1.5 times heavier: the model's hover thrust gives only g / 1.5 of specific force
-    m = SensorData(0, z, np.array([0.0, 0.0, G_ACC / 1.5]), np.array([0.0, 0.0, 1.0]), z, q, z)
-    for _ in range(1000):  # 4 s = 8 time constants; _sent holds the hover thrust throughout
-        c.estimate(m)
-        off.estimate(m)
-    assert c.mass_kg == pytest.approx(1.5 * M, rel=1e-3)
+    for k in range(1000):  # 4 s = 8 time constants, the hover thrust held throughout
+        m = SensorData(k * 4000, z, np.array([0.0, 0.0, G_ACC / 1.5]), np.array([0.0, 0.0, 1.0]), z, q, z)
+        for e in (c, off):
+            state = e.estimate(m)
+            e.applied(m.time_usec + 4000, hover, None)
+    assert c.mass_kg == pytest.approx(1.5 * M, rel=1e-3) and state.mass_kg is None
+    assert c.estimate(m).mass_kg == pytest.approx(1.5 * M, rel=1e-3)
     assert off.mass_kg == M
+
+
+def test_the_mass_estimate_takes_the_thrust_held_before_the_sample_and_skips_stopped_rotors():
+    """The specific force at t_k is the work of the thrust applied before t_k (not the one applied from t_k on);
+    with the rotors stopped (a takeoff from the ground) there is nothing to learn."""
+    e = FeedbackLinearization(P, RATE_HZ, mass_tau_s=0.5).estimator()
+    z = np.zeros(3)
+    q = quat_from_euler(z)
+    e.reset(state_of(z, z, z, z), (0.0, z))
+    m0 = SensorData(0, z, np.array([0.0, 0.0, G_ACC]), z, z, q, z)
+    e.estimate(m0)
+    e.applied(4000, (2.0 * P.weight_n, z), None)  # from t = 4 ms on
+    assert e.mass_kg == M  # stopped rotors before t = 0: skipped
+    e.estimate(SensorData(4000, z, np.array([0.0, 0.0, G_ACC]), z, z, q, z))
+    assert e.mass_kg == M  # at t = 4 ms the stopped rotors were still what had acted
+    e.estimate(SensorData(8000, z, np.array([0.0, 0.0, G_ACC]), z, z, q, z))
+    gain = 1.0 - math.exp(-0.004 / 0.5)
+    expected = 1.0 / M + gain * (G_ACC / (2.0 * P.weight_n) - 1.0 / M)  # twice the thrust for the same force
+    assert 1.0 / e.mass_kg == pytest.approx(expected, rel=1e-12)
 
 
 # --- closed loop -----------------------------------------------------------------------

@@ -8,6 +8,7 @@ import pytest
 from flightstack.control import lqg
 from flightstack.control.lqg import LQG, hover_jacobians, rhs, tracking_transform
 from flightstack.control.pipeline import ControlPipeline
+from flightstack.estimation.hover_kalman import KalmanEstimator, state_from_vector
 from flightstack.estimation.kalman import ReferencePoint, output_matrix, steady_state
 from flightstack.messages import SensorData
 from flightstack.model.attitude import euler_rate_matrix, quat_from_euler
@@ -120,7 +121,7 @@ def test_t_follows_v_ref_and_the_printed_sign_would_be_unstable():
 def test_on_the_reference_it_commands_the_reference_wrench():
     ref = FlatnessMap(P).reference(Sinusoid().sample(1.1))
     x = np.concatenate([ref.sample.pos, ref.sample.vel, ref.euler, ref.euler_rate])
-    state = CTRL._state(x, 0)
+    state = state_from_vector(x, 0)
     thrust, torque = LQG(P, RATE_HZ).control(state, ref)
     assert thrust == pytest.approx(ref.thrust, rel=1e-12) and np.allclose(torque, ref.torque, atol=1e-12)
 
@@ -128,7 +129,7 @@ def test_on_the_reference_it_commands_the_reference_wrench():
 # --- the Kalman filter (2.42) ---------------------------------------------------------------
 
 def test_stationary_filter_is_stable_and_the_filter_converges_to_it():
-    f = LQG(P, RATE_HZ).filter
+    f = LQG(P, RATE_HZ).estimator().filter
     Ad, _, Qd = f.model(f.period_usec)
     P_inf, K = steady_state(Ad, f.C, Qd, f.kf.R)
     assert np.max(np.abs(np.linalg.eigvals((np.eye(12) - K @ f.C) @ Ad))) < 1.0
@@ -142,7 +143,7 @@ def test_stationary_filter_is_stable_and_the_filter_converges_to_it():
 
 def _filters():
     """The LQG's steady filter and its time-varying one (filterpy), on one model."""
-    steady, varying = LQG(P, RATE_HZ).filter, LQG(P, RATE_HZ, kalman="time-varying").filter
+    steady, varying = LQG(P, RATE_HZ).estimator().filter, LQG(P, RATE_HZ, kalman="time-varying").estimator().filter
     assert steady.steady and not varying.steady
     return steady, varying
 
@@ -191,17 +192,18 @@ def test_filter_on_a_noisy_hover_beats_the_raw_measurement():
     hover = Sinusoid(amplitude_m=(0.0, 0.0, 0.0), yaw_amplitude_rad=0.0, yaw0_rad=0.0, duration=4.0)
     ctrl = LQG(P, RATE_HZ)
     pipeline = ControlPipeline.following(ctrl, hover, tail_s=1.0)
+    assert isinstance(pipeline.estimator, KalmanEstimator)
     estimates = []
-    estimate = ctrl.estimate
+    estimate = pipeline.estimator.estimate
 
     def recorded(m):
         estimates.append(estimate(m))
         return estimates[-1]
 
-    ctrl.estimate = recorded
+    pipeline.estimator.estimate = recorded
     start = hover.sample(0.0)
     plant.reset(pos=start.pos, rotor_speed=[P.omega_hover_rad_s] * 4)
-    pipeline.reset(ctrl.estimate(sensors.sample(plant)), (P.weight_n, np.zeros(3)))
+    pipeline.reset(pipeline.estimator.estimate(sensors.sample(plant)), (P.weight_n, np.zeros(3)))
     cmd = pipeline.mixer.allocate(P.weight_n, np.zeros(3)).rotor_speed
     est_err, meas_err, vel_est_err, vel_meas_err = [], [], [], []
     for k in range(1000):
@@ -228,19 +230,21 @@ def _measurement(ref, t_usec: int, rng) -> SensorData:
 
 
 def test_one_time_update_per_tick_with_or_without_predict_and_predict_leaves_the_posterior():
-    """Same measurements and wrenches: the filter with ``predict`` called every tick and the one
+    """Same measurements and applied wrenches: the estimator with ``predict`` called every tick and the one
     without it must hold the same posterior; ``predict`` is the next time update's mean."""
     traj = Sinusoid(duration=3.0)
     flat = FlatnessMap(P)
     mixer = Mixer(P)
-    on, off = LQG(P, RATE_HZ), LQG(P, RATE_HZ)
-    period = on.period_usec
+    ctrl = LQG(P, RATE_HZ)
+    on, off = ctrl.estimator(), ctrl.estimator()
+    assert on.filter is not off.filter  # each estimator its own filter
+    period = ctrl.period_usec
     rng = np.random.default_rng(11)
     ref0 = flat.reference(traj.sample(0.0))
     first = _measurement(ref0, 0, rng)
-    for c in (on, off):
-        c.reset(c.estimate(first))
     applied = (P.weight_n, np.zeros(3))
+    for e in (on, off):
+        e.reset(e.estimate(first), applied)
     predicted = None
     for k in range(300):
         m = _measurement(flat.reference(traj.sample(k * period * 1e-6)), k * period, rng)
@@ -251,16 +255,44 @@ def test_one_time_update_per_tick_with_or_without_predict_and_predict_leaves_the
             prior = on.filter.ref.x + on.filter.kf.x_prior
             assert np.allclose(predicted, prior, atol=1e-7)
         posterior = on.filter.kf.x.copy(), on.filter.kf.P.copy()
-        p1 = on.predict(est_on, applied, on.period_s)
-        p2 = on.predict(est_on, applied, on.period_s)
+        p1 = on.predict(est_on, applied, ctrl.period_s)
+        p2 = on.predict(est_on, applied, ctrl.period_s)
         assert np.array_equal(on.filter.kf.x, posterior[0]) and np.array_equal(on.filter.kf.P, posterior[1])
         assert np.array_equal(p1.pos, p2.pos) and p1.time_usec == m.time_usec + period
         predicted = np.concatenate([p1.pos, p1.vel, p1.euler, p1.euler_rate])
         ref = flat.reference(traj.sample((k + 1) * period * 1e-6))
-        w_on, w_off = on.control(est_on, ref), off.control(est_off, ref)
+        w_on, w_off = ctrl.control(est_on, ref), ctrl.control(est_off, ref)
         out = mixer.allocate(*w_on)
         applied = (out.thrust, out.torque)
+        for e in (on, off):
+            e.applied(m.time_usec + period, applied, ref)
         assert w_on[0] == pytest.approx(w_off[0], abs=1e-9)
+
+
+def test_the_filter_uses_the_wrench_it_is_told_was_applied_and_the_start_wrench_before_any():
+    """Two estimators from one start on the same measurements: told different applied thrusts, their
+    estimates part by the time update's B_d du (and only after the report's time); before any report the
+    wrench given to ``reset`` is the input."""
+    ctrl = LQG(P, RATE_HZ)
+    period = ctrl.period_usec
+    ref = FlatnessMap(P).reference(Sinusoid(amplitude_m=(0.0, 0.0, 0.0), yaw_amplitude_rad=0.0).sample(0.0))
+    rng = np.random.default_rng(3)
+    ms = [_measurement(ref, k * period, rng) for k in range(3)]
+    hover, stopped = (P.weight_n, np.zeros(3)), (0.0, np.zeros(3))
+    a, b, c = ctrl.estimator(), ctrl.estimator(), ctrl.estimator()
+    for e, start in ((a, hover), (b, hover), (c, stopped)):
+        e.reset(e.estimate(ms[0]), start)
+        e.applied(period, hover if e is not b else (P.weight_n + 1.0, np.zeros(3)), ref)
+    ea, eb, ec = (e.estimate(ms[1]) for e in (a, b, c))
+    assert np.array_equal(ea.pos, eb.pos)  # over [0, t1] both held the start wrench
+    _, Bd, _ = a.filter.model(period)
+    K = a.filter.kf.K
+    dv_c = ((np.eye(12) - K @ a.filter.C) @ Bd[:, 0] * -P.weight_n)[5]  # the stopped start: du_F = -m g
+    assert ec.vel[2] - ea.vel[2] == pytest.approx(dv_c, rel=1e-9)
+    ea, eb = a.estimate(ms[2]), b.estimate(ms[2])
+    dv_b = ((np.eye(12) - K @ a.filter.C) @ Bd[:, 0] * 1.0)[5]  # 1 N more held over [t1, t2]
+    gap = eb.vel[2] - ea.vel[2]
+    assert dv_b > 0 and gap == pytest.approx(dv_b, rel=1e-6)
 
 
 @pytest.mark.parametrize("kalman", ["steady", "time-varying"])
@@ -268,16 +300,17 @@ def test_reset_starts_the_filter_at_the_state(kalman):
     """At the state given; the time-varying filter with the initial covariance, the steady one with its
     stationary posterior (its gain does not depend on a start)."""
     c = LQG(P, RATE_HZ, kalman=kalman)
+    e = c.estimator()
     ref = FlatnessMap(P).reference(Sinusoid().sample(0.7))
     x = np.concatenate([ref.sample.pos, ref.sample.vel, ref.euler, ref.euler_rate])
-    c.reset(c._state(x, 1234))
-    assert c.filter.time_usec == 1234 and np.allclose(c.filter.mean, x, atol=1e-12)
+    e.reset(state_from_vector(x, 1234), (P.weight_n, np.zeros(3)))
+    assert e.filter.time_usec == 1234 and np.allclose(e.filter.mean, x, atol=1e-12)
     if kalman == "time-varying":
-        assert np.allclose(c.filter.covariance, c._initial_covariance())
+        assert np.allclose(e.filter.covariance, c.initial_covariance())
     else:
-        Ad, _, Qd = c.filter.model(c.period_usec)
-        P_prior, K = steady_state(Ad, c.filter.C, Qd, c.R_meas)
-        assert np.allclose(c.filter.covariance, (np.eye(12) - K @ c.filter.C) @ P_prior)
+        Ad, _, Qd = e.filter.model(c.period_usec)
+        P_prior, K = steady_state(Ad, e.filter.C, Qd, c.R_meas)
+        assert np.allclose(e.filter.covariance, (np.eye(12) - K @ e.filter.C) @ P_prior)
 
 
 # --- closed loop ---------------------------------------------------------------------------
