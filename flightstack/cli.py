@@ -287,7 +287,7 @@ def _ground_link(args, vehicle, config, command_line: frozenset[str] = frozenset
 
 def _run(args: argparse.Namespace) -> int:
     from flightstack.control.pipeline import ControlPipeline
-    from flightstack.control.registry import make_controller
+    from flightstack.control.registry import make_controller, prepare_kernels
     from flightstack.loop import VehicleLoop
     from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
@@ -326,6 +326,7 @@ def _run(args: argparse.Namespace) -> int:
         planner_name = args.planner or settings.planner or WAYPOINT_PLANNER
         host, port = args.sitl.rsplit(":", 1)
         rates = settings.rates(rate_hz)
+        prepare_kernels("flightstack run")
         controller = make_controller(controller_name, params, rate_hz)
         pipeline = ControlPipeline(controller, delay_compensation=delay_comp)
         end_s, mission = None, None

@@ -1,9 +1,13 @@
-"""Process setup for the simulator and the vehicle: a clean stop on signals, and a CPU to run on."""
+"""Process setup for the simulator and the vehicle: a clean stop on signals, a CPU to run on, compiled kernels
+loaded before anything waits on them."""
 
 from __future__ import annotations
 
 import os
 import signal
+import sys
+import time
+from collections.abc import Callable
 
 
 def stop_on_signals() -> None:
@@ -27,3 +31,17 @@ def pin_to_cpu(cpu: int) -> None:
     if cpu not in allowed:
         raise ValueError(f"--cpu {cpu}: this process may run on CPUs {sorted(allowed)} only")
     os.sched_setaffinity(0, {cpu})
+
+
+def load_kernels(prog: str, what: str, cached: bool | None, warm_up: Callable[[], None]) -> None:
+    """Run ``warm_up`` (load ``what``'s compiled kernels, or compile them), saying so on stderr with how long it took
+    when numba's cache had to be filled first (``cached`` False): ``PROG: compiling WHAT, first run only ...``.
+    Run before anything waits on them, so that a cold cache costs startup time, never a timeout."""
+    if cached is False:
+        print(f"{prog}: compiling {what}, first run only ...", file=sys.stderr, flush=True)
+        t0 = time.monotonic()
+        warm_up()
+        print(f"{prog}: compiled {what} in {time.monotonic() - t0:.1f} s; later runs load them from numba's cache",
+              file=sys.stderr, flush=True)
+    else:
+        warm_up()

@@ -66,8 +66,12 @@ class _Watch:
     installed while it watches; a plain interrupt would do nothing where SIGINT is ignored, as in a
     background job)."""
 
-    def __init__(self, procs: dict[str, tuple[subprocess.Popen, Path]]):
+    def __init__(self, procs: dict[str, tuple[subprocess.Popen, Path]], echo=None, echo_from: tuple[str, ...] = ()):
         self.procs = procs
+        self.echo = echo
+        """called with each line of the logs of ``echo_from`` that says it is compiling (the vehicle's kernels on
+        a cold cache take seconds before it answers)"""
+        self._seen = dict.fromkeys(echo_from, 0)
         self.ended: tuple[str, int, Path] | None = None
         """(which program, its exit status, its log) once one has ended"""
         self._stop = threading.Event()
@@ -78,6 +82,14 @@ class _Watch:
     def _run(self) -> None:
         while not self._stop.wait(0.1):
             for name, (proc, log) in self.procs.items():
+                if self.echo is not None and name in self._seen and log.exists():
+                    lines = log.read_text(errors="replace").splitlines(keepends=True)
+                    for line in lines[self._seen[name]:]:
+                        if not line.endswith("\n"):
+                            break
+                        self._seen[name] += 1
+                        if "compil" in line:
+                            self.echo(line.rstrip("\n"))
                 if proc.poll() is not None:
                     self.ended = (name, proc.returncode, log)
                     _thread.interrupt_main(signal.SIGUSR1)
@@ -131,7 +143,9 @@ def run_demo(out: Path | None = None) -> int:
             from ground_station.cli import EXIT_INTERRUPTED
             from ground_station.cli import main as gcs
 
-            watch = _Watch({"sitl serve": (procs[0], sitl_path), "flightstack run": (procs[1], vehicle_path)})
+            watch = _Watch({"sitl serve": (procs[0], sitl_path), "flightstack run": (procs[1], vehicle_path)},
+                           echo=lambda line: print(f"gcs demo: {line}", file=sys.stderr, flush=True),
+                           echo_from=("flightstack run",))
             status = gcs(["--link", f"udpin:127.0.0.1:{gcs_port}", "fly", str(mission), "--log",
                           str(out / "flight.tlog")])
             watch.stop()

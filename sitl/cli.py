@@ -22,14 +22,10 @@ import argparse
 import json
 import math
 import sys
-import time
 
 from flightstack.config import PLANNER_NAMES, vehicle_params
 from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
-
-COMPILING = "compiling the plant's kernels, first run only"
-"""the first line of a command that finds numba's cache empty (a new install, or the plant's source changed)"""
 
 
 def prepare_kernels(prog: str) -> None:
@@ -37,16 +33,10 @@ def prepare_kernels(prog: str) -> None:
 
     Run before anything waits on the plant (``sitl serve`` opens its port only after this),
     so that a cold cache costs startup time, never a sensor timeout."""
+    from flightstack.process import load_kernels
     from sitl.physics import kernels_cached, warm_up
 
-    if kernels_cached() is False:
-        print(f"{prog}: {COMPILING} ...", file=sys.stderr, flush=True)
-        t0 = time.monotonic()
-        warm_up()
-        print(f"{prog}: compiled the plant's kernels in {time.monotonic() - t0:.1f} s; later runs load them "
-              "from numba's cache", file=sys.stderr, flush=True)
-    else:
-        warm_up()
+    load_kernels(prog, "the plant's kernels", kernels_cached(), warm_up)
 
 
 def _openloop(args: argparse.Namespace) -> int:
@@ -89,6 +79,7 @@ def _openloop(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from flightstack.control.registry import CONTROLLERS
+    from flightstack.control.registry import prepare_kernels as prepare_vehicle_kernels
     from flightstack.estimation.noise import SensorNoise
     from flightstack.mission.scenarios import SCENARIOS, flight_request
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
@@ -119,6 +110,7 @@ def _run(args: argparse.Namespace) -> int:
         return fail(str(exc))
 
     prepare_kernels("sitl run")
+    prepare_vehicle_kernels("sitl run")
     result = run_closed_loop(
         args.controller, planned.trajectory, params, rate_hz=args.rate, mass_scale=args.mass_scale,
         inertia_scale=args.inertia_scale, noise=SensorNoise() if args.noise == "on" else SensorNoise.off(),

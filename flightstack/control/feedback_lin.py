@@ -82,13 +82,11 @@ import math
 
 import numpy as np
 
+from flightstack import compiled
 from flightstack.control.base import Controller, Wrench
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh
-from flightstack.control.feedback_lin_model import OutputDerivatives, output_derivatives, solve_decoupling
 from flightstack.estimation.direct import DirectEstimator
 from flightstack.messages import Reference, State
-from flightstack.model.attitude import wrap_angle
-from flightstack.model.dynamics import torque_from_euler
 from flightstack.params import VehicleParams
 
 N_ERROR = 14
@@ -161,10 +159,8 @@ class FeedbackLinearization(Controller):
 
     def reset(self, state: State | None) -> None:
         """F = m g (hover), F_dot = 0."""
-        self.thrust_n = self.params.weight_n
-        """F [N], controller state: the thrust at the start of the period being commanded"""
-        self.thrust_rate_n_s = 0.0
-        """F_dot [N/s], controller state"""
+        self._thrust_state = np.array([self.params.weight_n, 0.0])
+        """(F [N], F_dot [N/s]), the controller's state (``thrust_n``, ``thrust_rate_n_s``)"""
         self.last_v = np.zeros(4)
         """v of the last tick (for inspection)"""
         self.last_u = np.zeros(4)
@@ -182,46 +178,49 @@ class FeedbackLinearization(Controller):
         dt = self.period_s if delay_compensation else 0.0  # the predictor's model drift over one period
         return -(k[8] * acc + k[5] * acc * dt + k[2] * 0.5 * acc * dt * dt) / k[2]
 
-    def error(self, state: State, reference: Reference) -> tuple[np.ndarray, OutputDerivatives]:
-        """e (14,) in ``ERROR_NAMES`` order and the model's output derivatives at this state."""
+    def error(self, state: State, reference: Reference) -> np.ndarray:
+        """e (14,) in ``ERROR_NAMES`` order, the acceleration and jerk the model's at this state (compiled)."""
         s = reference.sample
-        od = output_derivatives(_mass(self, state), self.params.gravity_m_s2, state.euler, state.euler_rate,
-                                self.thrust_n, self.thrust_rate_n_s)
-        e = np.empty(N_ERROR)
-        e[0:3] = state.pos - s.pos
-        e[3:6] = state.vel - s.vel
-        e[6:9] = od.acc - s.acc
-        e[9] = float(wrap_angle(float(state.euler[2]) - float(s.yaw)))
-        e[10:13] = od.jerk - s.jerk
-        e[13] = float(state.euler_rate[2]) - float(s.yaw_rate)
-        return e, od
+        e, direction, drift = np.empty(N_ERROR), np.empty((6, 3)), np.empty(4)
+        compiled.feedback_lin_error(_mass(self, state), self.params.gravity_m_s2, _vector(state), self.thrust_n,
+                                    self.thrust_rate_n_s, s.pos, s.vel, s.acc, s.jerk, float(s.yaw),
+                                    float(s.yaw_rate), direction, drift, e)
+        return e
 
     def control(self, state: State, reference: Reference) -> Wrench:
+        """(2.58), (2.65) with the singularity guard, the exact inverse dynamics, and F, F_dot advanced over the
+        period (module docstring); compiled (``compiled.feedback_lin_law``). Returns the period's mean thrust."""
         s = reference.sample
-        e, od = self.error(state, reference)
-        v = np.empty(4)
-        v[:3] = s.snap
-        v[3] = s.yaw_acc
-        v -= self.K @ e  # (2.58)
-        thrust_in_G = max(self.thrust_n, self.f_min)  # the singularity guard
-        u = solve_decoupling(_mass(self, state), od.direction, thrust_in_G, v - od.drift)  # (2.65)
-        torque, _, _ = torque_from_euler(self.inertia, state.euler, state.euler_rate, u[1:])
-        self.last_v, self.last_u = v, u
-        return self._advance_thrust(float(u[0])), torque
-
-    def _advance_thrust(self, u_f: float) -> float:
-        """The mean thrust over the period under u_f held; F, F_dot advanced to the period's end."""
-        dt, F, F_dot = self.period_s, self.thrust_n, self.thrust_rate_n_s
+        torque, v, u = np.empty(3), np.empty(4), np.empty(4)
         lo, hi = self.thrust_range
-        mean = min(max(F + F_dot * dt / 2.0 + u_f * dt * dt / 6.0, lo), hi)
-        F_next = F + F_dot * dt + u_f * dt * dt / 2.0
-        F_dot_next = F_dot + u_f * dt
-        if F_next >= hi:
-            F_next, F_dot_next = hi, min(F_dot_next, 0.0)
-        elif F_next <= lo:
-            F_next, F_dot_next = lo, max(F_dot_next, 0.0)
-        self.thrust_n, self.thrust_rate_n_s = F_next, F_dot_next
-        return mean
+        mean = compiled.feedback_lin_law(_mass(self, state), self.params.gravity_m_s2, self.inertia, self.K,
+                                         self.f_min, self.period_s, lo, hi, _vector(state), self._thrust_state,
+                                         s.pos, s.vel, s.acc, s.jerk, s.snap, float(s.yaw), float(s.yaw_rate),
+                                         float(s.yaw_acc), torque, v, u)
+        self.last_v, self.last_u = v, u
+        return mean, torque
+
+    @property
+    def thrust_n(self) -> float:
+        """F [N], controller state: the thrust at the start of the period being commanded"""
+        return float(self._thrust_state[0])
+
+    @thrust_n.setter
+    def thrust_n(self, value: float) -> None:
+        self._thrust_state[0] = value
+
+    @property
+    def thrust_rate_n_s(self) -> float:
+        """F_dot [N/s], controller state"""
+        return float(self._thrust_state[1])
+
+    @thrust_rate_n_s.setter
+    def thrust_rate_n_s(self, value: float) -> None:
+        self._thrust_state[1] = value
+
+
+def _vector(state: State) -> np.ndarray:
+    return np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
 
 
 def _mass(controller: Controller, state: State) -> float:

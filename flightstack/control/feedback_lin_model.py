@@ -55,10 +55,11 @@ and F(t) are quadratics in t, so xi^(2)(t) is known in closed form).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from flightstack import compiled
 
 
 @dataclass(frozen=True)
@@ -74,17 +75,19 @@ class ThrustDirection:
     cos_theta: float
 
 
+    def rows(self) -> np.ndarray:
+        """(6, 3): b, b_ph, b_th, b_phph, b_phth, b_thth, as the compiled law holds them."""
+        return np.array([self.b, self.b_ph, self.b_th, self.b_phph, self.b_phth, self.b_thth])
+
+
+def _direction(rows: np.ndarray, cos_theta: float) -> ThrustDirection:
+    return ThrustDirection(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], cos_theta)
+
+
 def thrust_direction(phi: float, theta: float) -> ThrustDirection:
-    sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
-    return ThrustDirection(
-        b=np.array([st, -sf * ct, cf * ct]),
-        b_ph=np.array([0.0, -cf * ct, -sf * ct]),
-        b_th=np.array([ct, sf * st, -cf * st]),
-        b_phph=np.array([0.0, sf * ct, -cf * ct]),
-        b_phth=np.array([0.0, cf * st, sf * st]),
-        b_thth=np.array([-st, sf * ct, -cf * ct]),
-        cos_theta=ct,
-    )
+    """b = [sin th, -sin ph cos th, cos ph cos th] and its partials (compiled: ``compiled.thrust_direction``)."""
+    rows = np.empty((6, 3))
+    return _direction(rows, compiled.thrust_direction(float(phi), float(theta), rows))
 
 
 @dataclass(frozen=True)
@@ -102,17 +105,14 @@ class OutputDerivatives:
 
 def output_derivatives(mass_kg: float, gravity_m_s2: float, euler: np.ndarray, euler_rate: np.ndarray,
                        thrust_n: float, thrust_rate_n_s: float) -> OutputDerivatives:
-    """xi^(2), xi^(3) and F(x) of the extended model (module docstring)."""
-    d = thrust_direction(float(euler[0]), float(euler[1]))
-    ph_d, th_d = float(euler_rate[0]), float(euler_rate[1])
-    b_dot = d.b_ph * ph_d + d.b_th * th_d
-    H = d.b_phph * (ph_d * ph_d) + d.b_phth * (2.0 * ph_d * th_d) + d.b_thth * (th_d * th_d)
-    acc = thrust_n / mass_kg * d.b
-    acc[2] -= gravity_m_s2
-    jerk = (thrust_rate_n_s * d.b + thrust_n * b_dot) / mass_kg
-    drift = np.zeros(4)
-    drift[:3] = (2.0 * thrust_rate_n_s * b_dot + thrust_n * H) / mass_kg
-    return OutputDerivatives(acc, jerk, drift, d)
+    """xi^(2), xi^(3) and F(x) of the extended model (module docstring; compiled:
+    ``compiled.output_derivatives``), with b_dot = b_ph ph' + b_th th' and
+    H = b_phph ph'^2 + 2 b_phth ph' th' + b_thth th'^2."""
+    rows, acc, jerk, drift = np.empty((6, 3)), np.empty(3), np.empty(3), np.empty(4)
+    ct = compiled.output_derivatives(float(mass_kg), float(gravity_m_s2), np.asarray(euler, dtype=float),
+                                     np.asarray(euler_rate, dtype=float), float(thrust_n), float(thrust_rate_n_s),
+                                     rows, acc, jerk, drift)
+    return OutputDerivatives(acc, jerk, drift, _direction(rows, ct))
 
 
 def decoupling_matrix(mass_kg: float, direction: ThrustDirection, thrust_n: float) -> np.ndarray:
@@ -126,11 +126,9 @@ def decoupling_matrix(mass_kg: float, direction: ThrustDirection, thrust_n: floa
 
 
 def solve_decoupling(mass_kg: float, direction: ThrustDirection, thrust_n: float, rhs: np.ndarray) -> np.ndarray:
-    """G(x)^-1 rhs in closed form (module docstring); ``thrust_n`` must be nonzero and cos theta too."""
-    d3 = rhs[:3]
-    return np.array([
-        mass_kg * float(direction.b @ d3),
-        mass_kg * float(direction.b_ph @ d3) / (thrust_n * direction.cos_theta**2),
-        mass_kg * float(direction.b_th @ d3) / thrust_n,
-        float(rhs[3]),
-    ])
+    """G(x)^-1 rhs in closed form (module docstring); ``thrust_n`` must be nonzero and cos theta too (compiled:
+    ``compiled.solve_decoupling``)."""
+    out = np.empty(4)
+    compiled.solve_decoupling(float(mass_kg), direction.rows(), direction.cos_theta, float(thrust_n),
+                              np.asarray(rhs, dtype=float), out)
+    return out

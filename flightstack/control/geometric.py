@@ -67,9 +67,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from flightstack import compiled
 from flightstack.control.base import Controller, Wrench
 from flightstack.messages import Reference, State
-from flightstack.model.attitude import rotation_from_euler
 from flightstack.params import VehicleParams
 
 POSITION_FREQUENCY_RAD_S = 4.0
@@ -95,29 +95,25 @@ def vee(S: np.ndarray) -> np.ndarray:
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors, written out (``np.cross`` costs several microseconds here)."""
-    a0, a1, a2 = a
-    b0, b1, b2 = b
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def desired_rotation(force: np.ndarray, yaw: float) -> np.ndarray:
     """R_d = Rx(phi_d) Ry(theta_d) Rz(yaw) whose body z axis is along ``force`` (world ENU).
 
     phi_d = atan2(-F_y, F_z), theta_d = atan2(F_x, |(F_y, F_z)|): the thesis's tilts of the
-    direction b3_d = F / |F| (scale-free, so F need not be normalized).
+    direction b3_d = F / |F| (scale-free, so F need not be normalized). Compiled
+    (``compiled.desired_rotation``, what the law runs).
     """
-    fx, fy, fz = force
-    phi = math.atan2(-fy, fz)
-    theta = math.atan2(fx, math.hypot(fy, fz))
-    return rotation_from_euler((phi, theta, yaw))
+    out = np.empty((3, 3))
+    compiled.desired_rotation(np.asarray(force, dtype=float), float(yaw), out)
+    return out
 
 
 def attitude_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
-    """e_R = 1/2 vee(R_d^T R - R^T R_d) [rad-like], body FLU; ~ the rotation vector of R_d^T R when small."""
-    E = R_d.T @ R
-    return 0.5 * vee(E - E.T)
+    """e_R = 1/2 vee(R_d^T R - R^T R_d) [rad-like], body FLU; ~ the rotation vector of R_d^T R when small.
+    Compiled (``compiled.relative_rotation`` and ``compiled.attitude_error``, what the law runs)."""
+    E, out = np.empty((3, 3)), np.empty(3)
+    compiled.relative_rotation(np.asarray(R, dtype=float), np.asarray(R_d, dtype=float), E)
+    compiled.attitude_error(E, out)
+    return out
 
 
 def _axis_gain(value: Gain, name: str) -> np.ndarray:
@@ -159,23 +155,13 @@ class Geometric(Controller):
         self.kOmega = _axis_gain(2.0 * zR * J * wR if kOmega is None else kOmega, "kOmega")
         self.mass = m
         self.inertia_diag = J
-        self.weight = np.array([0.0, 0.0, m * params.gravity_m_s2])
 
     def control(self, state: State, reference: Reference) -> Wrench:
+        """The law of the module docstring, compiled (``compiled.geometric_law``)."""
         s = reference.sample
-        R = rotation_from_euler(state.euler)
-        force = self.mass * s.acc + self.weight - self.kx * (state.pos - s.pos) - self.kv * (state.vel - s.vel)
-        thrust = float(force @ R[:, 2])
-        R_d = desired_rotation(force, float(s.yaw))
-
-        e_R = attitude_error(R, R_d)
-        E = R_d.T @ R
-        omega = state.body_rate
-        omega_d = reference.body_rate @ E  # = R^T R_d Omega_d (E^T v, as a row product)
-        omega_dot_d = reference.body_acc @ E
-        e_omega = omega - omega_d
-
-        J = self.inertia_diag
-        torque = (-self.kR * e_R - self.kOmega * e_omega + cross(omega, J * omega)
-                  - J * (cross(omega, omega_d) - omega_dot_d))
+        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        torque = np.empty(3)
+        thrust = compiled.geometric_law(self.mass, self.params.gravity_m_s2, self.inertia_diag, self.kx, self.kv,
+                                        self.kR, self.kOmega, x, np.asarray(state.body_rate, dtype=float), s.pos,
+                                        s.vel, s.acc, float(s.yaw), reference.body_rate, reference.body_acc, torque)
         return thrust, torque

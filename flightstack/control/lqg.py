@@ -59,6 +59,7 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from flightstack import compiled
 from flightstack.control.base import Controller
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh, zoh
 from flightstack.estimation.base import Wrench, model_accelerations
@@ -73,9 +74,7 @@ from flightstack.estimation.kalman import (
     YAW,
     DeviationKalmanFilter,
     ProcessNoise,
-    ReferencePoint,
     augment,
-    difference,
     measurement_covariance,
     output_matrix,
 )
@@ -202,6 +201,11 @@ class LQG(Controller):
         """N(psi) = J W(0, psi)^-1 J^-1: body torque -> the torque of the psi = 0 model."""
         return yaw_map(self.inertia, self.inertia_inv, yaw)
 
+    @staticmethod
+    def map_yaw(reference_yaw: float) -> float:
+        """The yaw [rad] of the hover the law's torque channel is mapped at: the reference's (module docstring)."""
+        return reference_yaw
+
     def initial_covariance(self) -> np.ndarray:
         """The time-varying filter's covariance at a start: the measurement's, and the Euler rates' from the
         rate noise (at least 0.05 rad/s)."""
@@ -216,9 +220,12 @@ class LQG(Controller):
 
     # --- the control law (2.40, 2.41) ---------------------------------------------------
     def control(self, state: State, reference: Reference) -> Wrench:
-        ref = ReferencePoint.from_reference(reference)
+        """u = u_ref - K T delta~x (2.40, 2.41), the torque back from the psi = 0 coordinates; compiled
+        (``compiled.lqg_law``)."""
+        s = reference.sample
         x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
-        du = -self.KT @ difference(x, ref.x)  # -K T delta~x = -K delta^x
-        thrust = float(reference.thrust + du[0])
-        torque = reference.torque + np.linalg.solve(self.yaw_map(ref.yaw), du[1:])
+        ref_x = np.concatenate([s.pos, s.vel, reference.euler, reference.euler_rate])
+        torque = np.empty(3)
+        thrust = compiled.lqg_law(self.KT, self.inertia, self.inertia_inv, x, ref_x, float(reference.thrust),
+                                  np.asarray(reference.torque, dtype=float), self.map_yaw(float(ref_x[YAW])), torque)
         return thrust, torque

@@ -28,15 +28,12 @@ aims at, zeta = 1/sqrt(2), needs k_1,eta = k_2,eta^2 / 2, which is what is used.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from flightstack import compiled
 from flightstack.control.base import Controller, Wrench
 from flightstack.control.discretize import DiscreteDesign, dlqr_zoh, zoh
 from flightstack.messages import Reference, State
-from flightstack.model.attitude import wrap_angle
-from flightstack.model.dynamics import torque_from_euler
 from flightstack.params import VehicleParams
 
 DOUBLE_INTEGRATORS_A = np.kron(np.eye(3), np.array([[0.0, 1.0], [0.0, 0.0]]))
@@ -50,14 +47,6 @@ DEFAULT_R = (1.0, 1.0, 1.0)
 """outer-loop weights mu_1..mu_3 on r_hat [per (m/s^2)^2]"""
 DEFAULT_RHO = 0.2
 """inner loop 1 / rho = 5 times faster than the outer (k_2,eta = 31.6 1/s, 22 rad/s)"""
-
-
-def thrust_and_attitude(params: VehicleParams, r: np.ndarray, yaw: float) -> tuple[float, np.ndarray]:
-    """(F [N], eta_d) that make xi_ddot = r with yaw psi_d (2.2, 2.5, 2.7, ERRATA 7)."""
-    a = r + np.array([0.0, 0.0, params.gravity_m_s2])
-    phi = math.atan2(-a[1], a[2])
-    theta = math.atan2(a[0], math.hypot(a[1], a[2]))
-    return params.mass_kg * float(np.linalg.norm(a)), np.array([phi, theta, yaw])
 
 
 def inner_gain_rule(outer_K: np.ndarray, rho: float) -> np.ndarray:
@@ -91,15 +80,14 @@ class SuccessiveLinearization(Controller):
         self.inertia = params.inertia_kg_m2
 
     def control(self, state: State, reference: Reference) -> Wrench:
+        """(2.13) r = xi_d'' - K e, (2.2, 2.5, 2.7) F and eta_d of r, (2.17)
+        tau~ = eta_ref'' - K_eta e_eta, (2.14) the torque by the exact inverse dynamics; compiled
+        (``compiled.successive_law``)."""
         s = reference.sample
-        e = np.empty(6)
-        e[0::2] = state.pos - s.pos
-        e[1::2] = state.vel - s.vel
-        r = s.acc - self.outer.K @ e  # (2.13)
-        thrust, eta_d = thrust_and_attitude(self.params, r, float(s.yaw))
-        e_eta = np.empty(6)
-        e_eta[0::2] = wrap_angle(state.euler - eta_d)
-        e_eta[1::2] = state.euler_rate - reference.euler_rate
-        tau_tilde = reference.euler_acc - self.inner.K @ e_eta  # (2.17)
-        torque, _, _ = torque_from_euler(self.inertia, state.euler, state.euler_rate, tau_tilde)  # (2.14)
+        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        torque = np.empty(3)
+        p = self.params
+        thrust = compiled.successive_law(p.mass_kg, p.gravity_m_s2, self.inertia, self.outer.K, self.inner.K, x,
+                                         s.pos, s.vel, s.acc, float(s.yaw), reference.euler_rate,
+                                         reference.euler_acc, torque)
         return thrust, torque

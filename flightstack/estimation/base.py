@@ -34,8 +34,9 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from flightstack import compiled
 from flightstack.messages import Reference, SensorData, State
-from flightstack.model.attitude import body_rate_from_euler_rate
+from flightstack.model.attitude import body_rate_from_euler_rate, singular
 from flightstack.model.dynamics import euler_acc_from_torque
 from flightstack.params import VehicleParams
 
@@ -58,20 +59,17 @@ def model_accelerations(params: VehicleParams, state: State, wrench: Wrench,
 
 
 def predict_state(params: VehicleParams, state: State, wrench: Wrench, dt_s: float) -> State:
-    """The model's state ``dt_s`` later under the held ``wrench`` (second-order Taylor step); the mass the
-    state carries (an estimate) in place of the model's when it has one."""
-    acc, eta_acc = model_accelerations(params, state, wrench, state.mass_kg)
-    euler = state.euler + state.euler_rate * dt_s + 0.5 * eta_acc * dt_s**2
-    euler_rate = state.euler_rate + eta_acc * dt_s
-    return State(
-        time_usec=state.time_usec + round(dt_s * 1e6),
-        pos=state.pos + state.vel * dt_s + 0.5 * acc * dt_s**2,
-        vel=state.vel + acc * dt_s,
-        euler=euler,
-        euler_rate=euler_rate,
-        body_rate=body_rate_from_euler_rate(euler, euler_rate),
-        mass_kg=state.mass_kg,
-    )
+    """The model's state ``dt_s`` later under the held ``wrench`` (second-order Taylor step, compiled:
+    ``compiled.predict``); the mass the state carries (an estimate) in place of the model's when it has one."""
+    x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+    out = np.empty(12)
+    mass = params.mass_kg if state.mass_kg is None else state.mass_kg
+    if not compiled.predict(mass, params.gravity_m_s2, params.inertia_kg_m2, params.inertia_inv_1_kg_m2, x,
+                            float(wrench[0]), np.asarray(wrench[1], dtype=float), dt_s, out):
+        raise singular(float(state.euler[1]))
+    euler, euler_rate = out[6:9], out[9:12]
+    return State(state.time_usec + round(dt_s * 1e6), out[0:3], out[3:6], euler, euler_rate,
+                 body_rate_from_euler_rate(euler, euler_rate), state.mass_kg)
 
 
 class Estimator(ABC):

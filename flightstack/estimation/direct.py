@@ -31,7 +31,9 @@ MASS_RANGE = (0.5, 2.0)
 
 
 def state_from_measurement(m: SensorData) -> State:
-    euler = euler_from_quat(np.asarray(m.quat, dtype=float))
+    """The estimate straight from ``m`` (module docstring; compiled: ``compiled.euler_from_quat`` and
+    ``compiled.euler_rate_from_body_rate``)."""
+    euler = euler_from_quat(m.quat)
     body_rate = np.asarray(m.body_rate, dtype=float)
     return State(m.time_usec, np.asarray(m.pos, float), np.asarray(m.vel, float), euler,
                  euler_rate_from_body_rate(euler, body_rate), body_rate)

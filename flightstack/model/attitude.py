@@ -25,8 +25,10 @@ import math
 
 import numpy as np
 
-SINGULAR_COS_THETA = 1e-9
-"""|cos theta| below this is treated as the rate map's singularity."""
+from flightstack import compiled
+from flightstack.compiled import SINGULAR_COS_THETA
+
+__all__ = ["SINGULAR_COS_THETA"]  # and the functions below
 
 
 def wrap_angle(angle_rad):
@@ -123,11 +125,11 @@ def thesis_rate_matrix_dot(phi, theta, phi_dot, theta_dot) -> np.ndarray:
 
 
 def body_rate_from_euler_rate(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
-    """Omega = W(theta, psi) eta_dot [rad/s], body FLU, one sample (``euler_rate_matrix`` written out)."""
-    theta, psi = float(euler[1]), float(euler[2])
-    dphi, dtheta, dpsi = (float(v) for v in euler_rate)
-    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    return np.array([cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi])
+    """Omega = W(theta, psi) eta_dot [rad/s], body FLU, one sample (``euler_rate_matrix`` written out, compiled:
+    ``compiled.body_rate_from_euler_rate``)."""
+    out = np.empty(3)
+    compiled.body_rate_from_euler_rate(np.asarray(euler, dtype=float), np.asarray(euler_rate, dtype=float), out)
+    return out
 
 
 def euler_rate_from_body_rate(euler: np.ndarray, body_rate: np.ndarray) -> np.ndarray:
@@ -137,15 +139,16 @@ def euler_rate_from_body_rate(euler: np.ndarray, body_rate: np.ndarray) -> np.nd
             [sin psi,           cos psi,          0],
             [-cos psi tan th,   sin psi tan th,   1]]
     """
-    theta, psi = euler[1], euler[2]
-    ct = math.cos(theta)
-    if abs(ct) < SINGULAR_COS_THETA:
-        raise ValueError(f"Euler rate map singular at theta = {theta:.6f} rad (cos theta = {ct:.2e})")
-    cp, sp, tt = math.cos(psi), math.sin(psi), math.tan(theta)
-    wx, wy, wz = body_rate
-    return np.array(
-        [(cp * wx - sp * wy) / ct, sp * wx + cp * wy, -cp * tt * wx + sp * tt * wy + wz]
-    )
+    euler = np.asarray(euler, dtype=float)
+    out = np.empty(3)
+    if not compiled.euler_rate_from_body_rate(euler, np.asarray(body_rate, dtype=float), out):
+        raise singular(float(euler[1]))
+    return out
+
+
+def singular(theta: float) -> ValueError:
+    """The error of the rate map's singularity at ``theta`` [rad]."""
+    return ValueError(f"Euler rate map singular at theta = {theta:.6f} rad (cos theta = {math.cos(theta):.2e})")
 
 
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -221,4 +224,7 @@ def quat_from_euler(euler: np.ndarray) -> np.ndarray:
 
 
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
-    return euler_from_rotation(rotation_from_quat(q))
+    """``euler_from_rotation(rotation_from_quat(q))``, written out and compiled (``compiled.euler_from_quat``)."""
+    out = np.empty(3)
+    compiled.euler_from_quat(np.asarray(q, dtype=float), out)
+    return out

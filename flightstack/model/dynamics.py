@@ -15,14 +15,13 @@ results of shape (..., 3), so the flatness map can check a whole trajectory at o
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from flightstack import compiled
 from flightstack.model.attitude import (
-    euler_rate_from_body_rate,
     euler_rate_matrix,
     euler_rate_matrix_dot,
+    singular,
     thesis_rate_matrix,
     thesis_rate_matrix_dot,
 )
@@ -76,26 +75,15 @@ def euler_acc_from_torque(
 ) -> np.ndarray:
     """Forward dynamics: eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot), one sample.
 
-    Written out in scalars (the delay compensation calls it every tick, where numpy on
-    3-vectors costs tens of microseconds); tests/model/test_dynamics.py checks that it
-    inverts the broadcasting ``torque_from_euler``. ``inertia_inv`` (J^-1, if the caller
-    keeps it) saves a solve per call."""
+    Written out in scalars and compiled (``compiled.euler_acc_from_torque``: the delay
+    compensation runs it every tick); tests/model/test_dynamics.py checks that it inverts the
+    broadcasting ``torque_from_euler``. ``inertia_inv`` (J^-1, if the caller keeps it) saves a
+    solve per call. Raises ValueError at the rate map's singularity."""
     J = np.asarray(inertia, dtype=float)
     Ji = np.linalg.inv(J) if inertia_inv is None else np.asarray(inertia_inv, dtype=float)
-    theta, psi = float(euler[1]), float(euler[2])
-    dphi, dtheta, dpsi = (float(v) for v in euler_rate)
-    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    # Omega = W eta_dot and W_dot eta_dot (attitude.euler_rate_matrix and its derivative)
-    wx, wy, wz = cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi
-    wdx = (-sp * dpsi * ct - cp * st * dtheta) * dphi + cp * dpsi * dtheta
-    wdy = (-cp * dpsi * ct + sp * st * dtheta) * dphi - sp * dpsi * dtheta
-    wdz = ct * dtheta * dphi
-    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = J.tolist()
-    hx, hy, hz = j00 * wx + j01 * wy + j02 * wz, j10 * wx + j11 * wy + j12 * wz, j20 * wx + j21 * wy + j22 * wz
-    tx, ty, tz = (float(v) for v in torque)
-    nx, ny, nz = tx - (wy * hz - wz * hy), ty - (wz * hx - wx * hz), tz - (wx * hy - wy * hx)
-    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = Ji.tolist()
-    ax = i00 * nx + i01 * ny + i02 * nz - wdx
-    ay = i10 * nx + i11 * ny + i12 * nz - wdy
-    az = i20 * nx + i21 * ny + i22 * nz - wdz
-    return euler_rate_from_body_rate(euler, (ax, ay, az))
+    euler = np.asarray(euler, dtype=float)
+    out = np.empty(3)
+    if not compiled.euler_acc_from_torque(J, Ji, euler, np.asarray(euler_rate, dtype=float),
+                                          np.asarray(torque, dtype=float), out):
+        raise singular(float(euler[1]))
+    return out

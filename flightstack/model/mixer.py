@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightstack import compiled
 from flightstack.params import VehicleParams
 
 
@@ -100,39 +101,24 @@ class Mixer:
         return wrench @ self.inverse.T
 
     def allocate(self, thrust: float, torque: np.ndarray) -> MixerOutput:
-        """Rotor commands within [0, w_max] with the documented priority."""
+        """Rotor commands within [0, w_max] with the documented priority (compiled: ``compiled.allocate``).
+
+        The roll-pitch scale s is the largest in [0, 1] for which some yaw offset t is feasible; bounds whose
+        demand is below 1e-12 w_max^2 (in denormal floats the ratio itself is noise) and rounding-level excess
+        are skipped. t is the requested yaw offset moved into [lo, hi], the middle when that is empty."""
         W = self.omega_sq_max
-        f0_req = thrust / (4 * self.k)
-        f0 = min(max(f0_req, 0.0), W)
-        dA = torque[0] / (2 * self.l * self.k)
-        dB = torque[1] / (2 * self.l * self.k)
-        t_req = -torque[2] / (4 * self.b)
-
-        spread = abs(dA) + abs(dB)
-        s = 1.0
+        sq, speed, wrench = np.empty(4), np.empty(4), np.empty(4)
+        thrust_limited, s, yaw_limited = compiled.allocate(self.k, self.b, self.l, W, float(thrust),
+                                                           np.asarray(torque, dtype=float), sq, speed, wrench)
         tol = 1e-12 * W
-        for num, den in ((W, 2 * abs(dA)), (W, 2 * abs(dB)), (2 * f0, spread), (2 * (W - f0), spread)):
-            # skips den below tol (a demand that small moves no rotor by more than tol: in denormal floats the
-            # ratio itself is noise) and rounding-level excess
-            if den > tol and num < s * den * (1.0 - 1e-12):
-                s = num / den
-        s = max(s, 0.0)
-        a, bb = s * abs(dA), s * abs(dB)
-        lo = max(a - f0, f0 + bb - W)
-        hi = min(W - f0 - a, f0 - bb)
-        t = (lo + hi) / 2 if lo > hi else min(max(t_req, lo), hi)
-
-        sq = np.array([f0 - s * dA + t, f0 + s * dA + t, f0 - s * dB - t, f0 + s * dB - t])
-        np.clip(sq, 0.0, W, out=sq)
-        F, tau = self.wrench(sq)
         return MixerOutput(
             rotor_speed_sq=sq,
-            rotor_speed=np.sqrt(sq),
-            thrust=F,
-            torque=tau,
-            thrust_limited=f0 != f0_req,
+            rotor_speed=speed,
+            thrust=float(wrench[0]),
+            torque=wrench[1:],
+            thrust_limited=thrust_limited,
             roll_pitch_scale=s,
-            yaw_limited=abs(t - t_req) > tol,
+            yaw_limited=yaw_limited,
             rotor_at_min=sq <= tol,
             rotor_at_max=sq >= W - tol,
         )

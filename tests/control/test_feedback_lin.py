@@ -146,7 +146,7 @@ def test_error_uses_the_model_derivatives_and_wraps_yaw():
     ref = hover_reference(yaw=math.pi - 0.05)
     c.thrust_n, c.thrust_rate_n_s = 5.0, 2.0
     eta, eta_dot = np.array([0.1, -0.2, -math.pi + 0.05]), np.array([0.3, 0.1, 0.2])
-    e, _ = c.error(state_of([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], eta, eta_dot), ref)
+    e = c.error(state_of([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], eta, eta_dot), ref)
     assert len(e) == len(ERROR_NAMES) == 14
     assert np.allclose(e[6:9], model_acc(eta, 5.0))  # xi'' from the model with the controller's F
     jerk, _ = fd_derivatives((eta, eta_dot, 5.0, 2.0), np.zeros(4))

@@ -8,6 +8,7 @@ import pytest
 from flightstack.control import lqg
 from flightstack.control.lqg import LQG, hover_jacobians, rhs, tracking_transform
 from flightstack.control.pipeline import ControlPipeline
+from flightstack.estimation import hover_kalman
 from flightstack.estimation.hover_kalman import KalmanEstimator, state_from_vector
 from flightstack.estimation.kalman import ReferencePoint, output_matrix, steady_state
 from flightstack.messages import SensorData
@@ -345,6 +346,8 @@ def test_hovers_facing_north_only_with_the_yaw_map(monkeypatch):
     hover = Sinusoid(amplitude_m=(0.0, 0.0, 0.0), yaw_amplitude_rad=0.0, yaw0_rad=math.pi / 2, duration=3.0)
     s = run_closed_loop("lqg", hover, P, settle_s=1.0).summary()
     assert s["completed"] and s["max_error_m"] < 0.03
-    monkeypatch.setattr(LQG, "yaw_map", lambda self, yaw: np.eye(3))  # (2.28) at psi = 0 used as it is
+    # (2.28) at psi = 0 used as it is, in the law and in the filter's input
+    monkeypatch.setattr(LQG, "map_yaw", staticmethod(lambda yaw: 0.0))
+    monkeypatch.setattr(hover_kalman, "yaw_map", lambda inertia, inertia_inv, yaw: np.eye(3))
     bare = run_closed_loop("lqg", hover, P, settle_s=1.0).summary()
     assert not bare["completed"] or bare["max_error_m"] > 0.3

@@ -42,7 +42,8 @@ def wait_for(path, text: str, timeout_s: float) -> bool:
 
 @pytest.mark.timeout(300)
 def test_the_demo_flies_the_spiral_from_a_cold_start_and_leaves_the_log_and_the_figures(tmp_path):
-    """As a new user's first run: numba's cache is empty, so the plant's kernels compile first."""
+    """As a new user's first run: numba's cache is empty, so the plant's and the vehicle's kernels compile first,
+    each saying so."""
     out = tmp_path / "demo"
     cold = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-numba-cache")}
     proc = subprocess.Popen([sys.executable, "-m", "ground_station.cli", "demo", "--out", str(out)],
@@ -53,6 +54,7 @@ def test_the_demo_flies_the_spiral_from_a_cold_start_and_leaves_the_log_and_the_
         stop_tree(proc)
     assert proc.returncode == 0, stderr[-2000:]
     assert "gcs demo: sitl serve: compiling the plant's kernels, first run only" in stderr
+    assert "gcs demo: flightstack run: compiling the vehicle's kernels, first run only" in stderr
     assert any((tmp_path / "empty-numba-cache").rglob("*.nbi"))  # and left them for the next run
     names = {p.name for p in out.iterdir()}
     assert {"demo.waypoints", "flight.tlog", "flight_path_3d.png", "flight_position_error.png",
