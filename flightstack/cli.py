@@ -292,10 +292,11 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.process import pin_to_cpu, stop_on_signals
+    from flightstack.process import pin_to_cpu, stop_on_signals, stop_with_supervisor
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from flightstack.vehicle import Vehicle
 
+    stop_with_supervisor()
     source = args.mission or args.scenario
     if args.autostart and not source:
         print("flightstack run: --autostart needs --mission FILE or --scenario NAME", file=sys.stderr)

@@ -33,6 +33,30 @@ def pin_to_cpu(cpu: int) -> None:
     os.sched_setaffinity(0, {cpu})
 
 
+SUPERVISOR_ENV = "FLIGHTSTACK_SUPERVISOR_PID"
+"""set by a program that starts ``sitl serve`` and ``flightstack run`` and stops them (``gcs demo``, ``sitl demo``)"""
+
+
+def supervised(env: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment for a child this process supervises: ``env`` (default: this one's) naming this process."""
+    return {**(os.environ if env is None else env), SUPERVISOR_ENV: str(os.getpid())}
+
+
+def stop_with_supervisor() -> None:
+    """A child of a supervisor (``SUPERVISOR_ENV`` set) asks Linux for SIGTERM when the supervisor ends, however it
+    ends (``prctl(PR_SET_PDEATHSIG)``): a ``kill -9`` of ``gcs demo`` would otherwise leave the simulator and the
+    vehicle flying on in lockstep with nobody to stop them. A supervisor already gone by then stops it at once.
+    Nothing happens without the variable, or off Linux."""
+    pid = os.environ.get(SUPERVISOR_ENV)
+    if not pid or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != int(pid):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def load_kernels(prog: str, what: str, cached: bool | None, warm_up: Callable[[], None]) -> None:
     """Run ``warm_up`` (load ``what``'s compiled kernels, or compile them), saying so on stderr with how long it took
     when numba's cache had to be filled first (``cached`` False): ``PROG: compiling WHAT, first run only ...``.

@@ -112,6 +112,7 @@ class _Watch:
 
 
 def run_demo(out: Path | None = None) -> int:
+    from flightstack.process import supervised
     from sitl.processes import STARTUP_S, free_port, lockstep_cpu, stop_processes, wait_until_ready
 
     out = out if out is not None else Path(f"demo-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
@@ -132,14 +133,16 @@ def run_demo(out: Path | None = None) -> int:
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "sitl.cli", "serve", "--port", str(sitl_port), "--timeout", "60", "--cpu", cpu,
                  "--start", f"{start.x_value},{start.y_value},0", "--log", str(out / "truth.csv")],
-                stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True))
+                stdout=sitl_log, stderr=subprocess.STDOUT, start_new_session=True,
+                env=supervised()))
             wait_until_ready(procs[0], sitl_path, "sitl serve", STARTUP_S,
                              echo=lambda line: print(f"gcs demo: {line}", file=sys.stderr, flush=True))
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "flightstack.cli", "run", "--cpu", cpu, "--sitl", f"127.0.0.1:{sitl_port}",
                  "--gcs", f"udp:127.0.0.1:{gcs_port}", "--log", str(out / "onboard.csv"),
                  "--planner", "spline"],  # the spiral is a smooth path: the thesis's spline, not legs
-                stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True))
+                stdout=vehicle_log, stderr=subprocess.STDOUT, start_new_session=True,
+                env=supervised()))
             from ground_station.cli import EXIT_INTERRUPTED
             from ground_station.cli import main as gcs
 

@@ -158,13 +158,14 @@ def _serve(args: argparse.Namespace) -> int:
     from flightstack.estimation.noise import SensorNoise
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.process import pin_to_cpu, stop_on_signals
+    from flightstack.process import pin_to_cpu, stop_on_signals, stop_with_supervisor
     from flightstack.trajectory.yaw import initial_yaw
     from sitl.impairment import LinkImpairment
     from sitl.processes import READY
     from sitl.server import SitlServer
     from sitl.world import World
 
+    stop_with_supervisor()
     try:
         if args.cpu is not None:
             pin_to_cpu(args.cpu)

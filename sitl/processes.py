@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from flightstack.process import supervised
+
 
 @dataclass(frozen=True)
 class Finished:
@@ -125,12 +127,12 @@ def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 6
             with open(sitl_err_path, "w") as sitl_err:
                 procs.append(subprocess.Popen(
                     [sys.executable, "-m", "sitl.cli", "serve", "--port", str(port), *sitl_args],
-                    stdout=subprocess.PIPE, stderr=sitl_err, text=True))
+                    stdout=subprocess.PIPE, stderr=sitl_err, text=True, env=supervised()))
             sitl = procs[0]
             wait_until_ready(sitl, sitl_err_path, "sitl serve", echo=echo)
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}", *vehicle_args],
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=supervised()))
             vehicle = procs[1]
             v_out, v_err = _wait(vehicle, timeout_s, progress, gone=lambda: sitl.poll() is not None)
             s_out, _ = sitl.communicate(timeout=30)

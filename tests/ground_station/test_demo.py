@@ -110,3 +110,35 @@ def test_a_program_that_dies_in_flight_is_reported_at_once_with_its_last_lines(t
     assert "gcs demo: sitl serve exited with status -9 during the flight; the last lines of" in err
     assert "sitl serve: lockstep on 127.0.0.1:" in err  # its log's last lines
     assert noticed_s < 10  # not the ground station's 30 s heartbeat wait, nor a command's retries
+
+
+def gone(pid: int) -> bool:
+    """Ended (a zombie waiting for a reaper counts: it runs nothing)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_demo_takes_its_simulator_and_vehicle_with_it(tmp_path):
+    """kill -9 of the supervisor runs none of its cleanup; its children, flying on in lockstep, must still stop."""
+    proc = demo(tmp_path)
+    kids = []
+    try:
+        assert in_flight(tmp_path)
+        kids = children_of(proc.pid)
+        assert len(kids) == 2
+        proc.kill()
+        proc.communicate(timeout=10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and not all(gone(k) for k in kids):
+            time.sleep(0.2)
+        assert all(gone(k) for k in kids)
+    finally:
+        for k in kids:
+            if not gone(k):
+                os.kill(k, signal.SIGKILL)
+        if proc.poll() is None:
+            stop_tree(proc)
