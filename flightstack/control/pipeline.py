@@ -38,17 +38,32 @@ from flightstack.model.mixer import Mixer
 from flightstack.trajectory.base import Trajectory
 
 
-def _row(stacked, k: int, cls):
-    """Row k of a stacked FlatSample or Reference, as a single one."""
-    values = {}
+def _columns(stacked, cls) -> tuple:
+    """The fields of a stacked FlatSample or Reference, in the order of ``cls``'s fields: (name, array, nested),
+    nested being the columns of a stacked FlatSample field (None for an array field)."""
+    out = []
     for f in fields(cls):
         v = getattr(stacked, f.name)
         if isinstance(v, FlatSample):
-            values[f.name] = _row(v, k, FlatSample)
+            out.append((f.name, None, _columns(v, FlatSample)))
         else:
-            x = np.asarray(v)[k]
-            values[f.name] = float(x) if np.ndim(x) == 0 else x
-    return cls(**values)
+            out.append((f.name, np.asarray(v), None))
+    return tuple(out)
+
+
+def _row(columns: tuple, k: int, cls):
+    """Row k of stacked columns (``_columns``) as a single ``cls``: views into the stacked arrays, scalars as
+    floats, built without the per-field checks of a frozen dataclass's ``__init__`` (they cost most of the
+    25 us a row took, in every tick)."""
+    row = object.__new__(cls)
+    values = row.__dict__
+    for name, column, nested in columns:
+        if nested is not None:
+            values[name] = _row(nested, k, FlatSample)
+        else:
+            x = column[k]
+            values[name] = float(x) if column.ndim == 1 else x
+    return row
 
 
 class ReferenceTable:
@@ -60,6 +75,7 @@ class ReferenceTable:
         n = int(np.ceil((trajectory.duration + tail_s) * rate_hz)) + 2
         self.rate_hz = rate_hz
         self._stacked = flatness.reference(trajectory.sample(np.arange(n) / rate_hz))
+        self._columns = _columns(self._stacked, Reference)
         self._rows: list[Reference | None] = [None] * n
 
     def __len__(self) -> int:
@@ -69,7 +85,7 @@ class ReferenceTable:
         k = min(max(round(time_s * self.rate_hz), 0), len(self._rows) - 1)
         row = self._rows[k]
         if row is None:
-            row = self._rows[k] = _row(self._stacked, k, Reference)
+            row = self._rows[k] = _row(self._columns, k, Reference)
         return row
 
 
