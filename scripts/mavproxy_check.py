@@ -33,6 +33,13 @@ from flightstack.config import LoopSettings
 from flightstack.mission.geodesy import enu_to_geodetic
 from sitl.processes import free_port, stop_processes
 
+
+def shows(mode: str) -> str:
+    """What MAVProxy prints once the HEARTBEAT shows ``mode``: its prompt becomes ``MODE>`` at once, while its
+    "Mode MODE" line can come seconds later (it came after the third of four waypoints in one run)."""
+    return rf"(?m)^{mode}>|Mode {mode}$"
+
+
 TAKEOFF, MISSION, RTL = 2, 4, 5
 """PX4's AUTO sub modes (px4_custom_mode.h), as flightstack/link/modes.py announces them"""
 SQUARE_ENU = [(22, 0, 0, 2.5), (16, 0, 0, 2.5), (16, 12, 0, 2.5), (16, 12, 12, 3.0), (21, 12, 12, 0.0)]
@@ -58,9 +65,12 @@ class Console:
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self) -> None:
-        for line in self.proxy.stdout:
+        """As it comes, not by lines: MAVProxy's prompt (``MISSION>``, which follows the mode at once) ends
+        without a newline."""
+        raw = self.proxy.stdout.buffer
+        while chunk := raw.read1(4096):
             with self._lock:
-                self.out.append(line)
+                self.out.append(chunk.decode(errors="replace"))
 
     def text(self, since: int = 0) -> str:
         with self._lock:
@@ -112,13 +122,13 @@ def run_steps(console: Console, wp: Path, n: int) -> list[tuple[str, bool, str]]
     # handed px4_map's (base, main, sub) tuple as one float, "required argument is not a float"); the command it
     # means to send is DO_SET_MODE with base CUSTOM_MODE_ENABLED and PX4's main and sub mode, sent here with `long`
     step("DO_SET_MODE AUTO/TAKEOFF: the heartbeat shows it", f"long MAV_CMD_DO_SET_MODE 1 4 {TAKEOFF}",
-         r"Mode TAKEOFF", 10)
-    step("LOITER (hold) after the climb", None, r"Mode LOITER", 30)
-    step("DO_SET_MODE AUTO/MISSION: the mission flown", f"long MAV_CMD_DO_SET_MODE 1 4 {MISSION}", r"Mode MISSION",
+         shows("TAKEOFF"), 10)
+    step("LOITER (hold) after the climb", None, shows("LOITER"), 30)
+    step("DO_SET_MODE AUTO/MISSION: the mission flown", f"long MAV_CMD_DO_SET_MODE 1 4 {MISSION}", shows("MISSION"),
          10)
-    step("pause (DO_PAUSE_CONTINUE 0): holds", "pause", r"Mode LOITER", 10)
-    step("resume (DO_PAUSE_CONTINUE 1): the mission goes on", "resume", r"Mode MISSION", 10)
-    step("DO_SET_MODE AUTO/RTL: returns", f"long MAV_CMD_DO_SET_MODE 1 4 {RTL}", r"Mode RTL", 10)
+    step("pause (DO_PAUSE_CONTINUE 0): holds", "pause", shows("LOITER"), 10)
+    step("resume (DO_PAUSE_CONTINUE 1): the mission goes on", "resume", shows("MISSION"), 10)
+    step("DO_SET_MODE AUTO/RTL: returns", f"long MAV_CMD_DO_SET_MODE 1 4 {RTL}", shows("RTL"), 10)
     step("landed at home and disarmed", None, r"DISARMED", 90)
     return results
 
