@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.mission.files import write_mission_file
 from flightstack.mission.items import MissionItem, float_to_xy
 from flightstack.mission.scenarios import load_scenario
+from sitl.processes import CompileLines
 
 DEMO_SPEED_M_S = 4.0
 """the thesis's spiral speed"""
@@ -68,10 +69,9 @@ class _Watch:
 
     def __init__(self, procs: dict[str, tuple[subprocess.Popen, Path]], echo=None, echo_from: tuple[str, ...] = ()):
         self.procs = procs
-        self.echo = echo
-        """called with each line of the logs of ``echo_from`` that says it is compiling (the vehicle's kernels on
-        a cold cache take seconds before it answers)"""
-        self._seen = dict.fromkeys(echo_from, 0)
+        self._compile_lines = {name: CompileLines(procs[name][1], echo) for name in echo_from}
+        """``echo`` gets each line of the logs of ``echo_from`` that says it is compiling (the vehicle's kernels
+        on a cold cache take seconds before it answers)"""
         self.ended: tuple[str, int, Path] | None = None
         """(which program, its exit status, its log) once one has ended"""
         self._stop = threading.Event()
@@ -82,14 +82,8 @@ class _Watch:
     def _run(self) -> None:
         while not self._stop.wait(0.1):
             for name, (proc, log) in self.procs.items():
-                if self.echo is not None and name in self._seen and log.exists():
-                    lines = log.read_text(errors="replace").splitlines(keepends=True)
-                    for line in lines[self._seen[name]:]:
-                        if not line.endswith("\n"):
-                            break
-                        self._seen[name] += 1
-                        if "compil" in line:
-                            self.echo(line.rstrip("\n"))
+                if name in self._compile_lines:
+                    self._compile_lines[name]()
                 if proc.poll() is not None:
                     self.ended = (name, proc.returncode, log)
                     _thread.interrupt_main(signal.SIGUSR1)

@@ -255,7 +255,7 @@ def lockstep_flight(scenario: str, controller: str, extra: list[str] | None = No
     """Fly ``scenario`` from the ground (or ``airborne``, from a hover at its first waypoint)
     with ``sitl serve`` and ``flightstack run`` in lockstep.
 
-    Returns (the vehicle's JSON summary, the sitl's last line); ``echo(line)`` gets the sitl's compile lines."""
+    Returns (the vehicle's JSON summary, the sitl's last line); ``echo(line)`` gets both processes' compile lines."""
     from sitl.processes import fly_both, last_lines, lockstep_cpu
 
     start = ["--airborne"] if airborne else []

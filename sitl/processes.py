@@ -33,16 +33,36 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-def _wait(proc: subprocess.Popen, timeout_s: float, progress, gone=None, grace_s: float = 5.0) -> tuple[str, str]:
-    """``proc.communicate()`` within ``timeout_s``, calling ``progress(elapsed_s)`` about once a second. Once
-    ``gone()`` is true (a process ``proc`` depends on has ended), ``proc`` has ``grace_s`` left to end by itself,
-    then it is stopped and what it printed is returned."""
+class CompileLines:
+    """Passes on, once each, the complete lines of a process's output file that say it is compiling."""
+
+    def __init__(self, output: Path, echo):
+        self.output, self.echo, self.seen = output, echo, 0
+
+    def __call__(self) -> str:
+        """Echo the new ones; returns the file's text."""
+        text = self.output.read_text(errors="replace") if self.output.exists() else ""
+        lines = text.splitlines()
+        for line in lines[self.seen:len(lines) - (not text.endswith("\n"))]:  # complete lines only
+            self.seen += 1
+            if self.echo is not None and "compil" in line:
+                self.echo(line)
+        return text
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float, progress, gone=None, grace_s: float = 5.0,
+          poll=None) -> tuple[str, str]:
+    """``proc.communicate()`` within ``timeout_s``, calling ``progress(elapsed_s)`` about once a second and
+    ``poll()`` every 0.2 s. Once ``gone()`` is true (a process ``proc`` depends on has ended), ``proc`` has
+    ``grace_s`` left to end by itself, then it is stopped and what it printed is returned."""
     start, gone_at = time.monotonic(), None
     next_progress = start + 1.0
     while True:
         try:
             return proc.communicate(timeout=0.2)
         except subprocess.TimeoutExpired:
+            if poll is not None:
+                poll()
             now = time.monotonic()
             if now - start >= timeout_s:
                 raise
@@ -91,14 +111,9 @@ def wait_until_ready(proc: subprocess.Popen, output: Path, name: str, timeout_s:
     """Wait until ``proc`` (writing to the file ``output``) prints ``READY``; ``echo(line)`` is called with each
     new line that says it is compiling. Raises RuntimeError at once when the process exits first, with its last
     lines, and after ``timeout_s``."""
-    deadline, seen = time.monotonic() + timeout_s, 0
+    deadline, lines = time.monotonic() + timeout_s, CompileLines(output, echo)
     while True:
-        text = output.read_text(errors="replace") if output.exists() else ""
-        lines = text.splitlines()
-        for line in lines[seen:len(lines) - (not text.endswith("\n"))]:  # complete lines only
-            seen += 1
-            if echo is not None and "compil" in line:
-                echo(line)
+        text = lines()
         if READY in text:
             return
         if proc.poll() is not None:
@@ -114,7 +129,7 @@ def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 6
     """``sitl serve SITL_ARGS`` and ``flightstack run VEHICLE_ARGS`` on one free port of 127.0.0.1.
 
     The vehicle starts once the sitl is ready (its kernels loaded or compiled, its port open;
-    ``echo(line)`` gets its compile lines). Both are bounded by ``timeout_s`` and killed if
+    ``echo(line)`` gets its compile lines, and the vehicle's while it starts). Both are bounded by ``timeout_s`` and killed if
     they are still running at the end, also when something fails in between; when the sitl
     ends first, the vehicle gets a few seconds to notice (its sensor-loss failsafe) and is
     then stopped. ``progress(elapsed_s)`` is called about once a second while the vehicle
@@ -122,7 +137,7 @@ def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 6
     port = free_port()
     procs: list[subprocess.Popen] = []
     with tempfile.TemporaryDirectory(prefix="sitl-") as tmp:
-        sitl_err_path = Path(tmp) / "sitl.err"
+        sitl_err_path, vehicle_err_path = Path(tmp) / "sitl.err", Path(tmp) / "vehicle.err"
         try:
             with open(sitl_err_path, "w") as sitl_err:
                 procs.append(subprocess.Popen(
@@ -130,15 +145,18 @@ def fly_both(sitl_args: list[str], vehicle_args: list[str], timeout_s: float = 6
                     stdout=subprocess.PIPE, stderr=sitl_err, text=True, env=supervised()))
             sitl = procs[0]
             wait_until_ready(sitl, sitl_err_path, "sitl serve", echo=echo)
-            procs.append(subprocess.Popen(
-                [sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}", *vehicle_args],
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=supervised()))
+            with open(vehicle_err_path, "w") as vehicle_err:
+                procs.append(subprocess.Popen(
+                    [sys.executable, "-m", "flightstack.cli", "run", "--sitl", f"127.0.0.1:{port}", *vehicle_args],
+                    stdout=subprocess.PIPE, stderr=vehicle_err, text=True, env=supervised()))
             vehicle = procs[1]
-            v_out, v_err = _wait(vehicle, timeout_s, progress, gone=lambda: sitl.poll() is not None)
+            v_out, _ = _wait(vehicle, timeout_s, progress, gone=lambda: sitl.poll() is not None,
+                             poll=CompileLines(vehicle_err_path, echo))
             s_out, _ = sitl.communicate(timeout=30)
         except subprocess.TimeoutExpired as exc:
             raise RuntimeError(f"the flight did not end within {exc.timeout:g} s; both processes were stopped") from None
         finally:
             stop_processes(procs, grace_s=2.0)  # a no-op when both have ended
         s_err = sitl_err_path.read_text(errors="replace")
+        v_err = vehicle_err_path.read_text(errors="replace") if vehicle_err_path.exists() else ""
     return Finished(vehicle.returncode, v_out, v_err, sitl.returncode, s_out, s_err)

@@ -1,6 +1,7 @@
 """The console commands as a user runs them (installed entry points, real processes)."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -198,9 +199,14 @@ def test_sitl_run_refuses_bad_requests_clearly(args, message):
     assert proc.returncode in (1, 2) and message in proc.stderr and "Traceback" not in proc.stderr
 
 
-def test_sitl_demo_flies_through_both_processes():
-    proc = run("sitl.cli", "demo", "--scenario", "linear63", "--json")
+def test_sitl_demo_flies_through_both_processes(tmp_path):
+    """From a cold numba cache: both processes say they compile, and the flight is still flown."""
+    cold = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-numba-cache")}
+    proc = subprocess.run([sys.executable, "-m", "sitl.cli", "demo", "--scenario", "linear63", "--json"],
+                          capture_output=True, text=True, timeout=TIMEOUT_S, check=False, env=cold)
     assert proc.returncode == 0, proc.stderr
+    assert "sitl serve: compiling the plant's kernels, first run only" in proc.stderr
+    assert "flightstack run: compiling the vehicle's kernels, first run only" in proc.stderr
     out = json.loads(proc.stdout)
     assert out["reason"] == "landed and disarmed" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
     assert [e["event"].split(":")[0] for e in out["events"]][-1] == "touchdown"
