@@ -9,6 +9,7 @@ What the vehicle accepts:
 | NAV_TAKEOFF (22) | p7 altitude AMSL [m], as PX4 reads it (COMMAND_INT: z in its frame, GLOBAL(_INT) AMSL or GLOBAL_RELATIVE_ALT(_INT) above home); at most the mission limit 120 m above home (NaN: the vehicle's takeoff altitude) | TAKEOFF; while disarmed it is accepted and the next ARM climbs (``ground.py``), as PX4 does |
 | DO_REPOSITION (192) | p1 ground speed (-1 default), p4 heading [deg] (NaN keep), position: COMMAND_INT x, y degE7 and z in frame GLOBAL (AMSL) or GLOBAL_RELATIVE_ALT; COMMAND_LONG p5, p6 deg, p7 AMSL; NaN where not given | HOLD there, flown straight (MAVSDK goto_location, QGC go to location); all NaN: HOLD where it stops (QGC's Pause) |
 | DO_PAUSE_CONTINUE (193) | p1 0 pause, 1 continue | pause: HOLD where it stops; continue: the mission on from the item it was flying to |
+| DO_SET_HOME (179) | p1 1 the current position, 0 the given one: COMMAND_INT x, y degE7 in frame GLOBAL or GLOBAL_RELATIVE_ALT; COMMAND_LONG p5, p6 deg | home there, on the ground (the world is flat; p7 and z are not used); kept through arming, as PX4 keeps a commanded home; at most the reposition distance from the vehicle (``ground.py``) |
 | DO_CHANGE_SPEED (178) | p1 speed type 0 or 1, p2 speed [m/s] (-1 no change, -2 the configured) | the speed of the moves and plans from now on |
 | PREFLIGHT_STORAGE (245) | p1 0 read, 1 write, 2 or 4 reset the parameters (``param_storage.py``) | disarmed only |
 | MISSION_START (300) | p1 first, p2 last item (0, 0: the mission as START flies it; p2 0: to its end) | START (on the ground it takes off first; flown already: nothing); with items, that part of the mission (``ground.py``) |
@@ -73,6 +74,15 @@ class Reposition:
 
 
 @dataclass(frozen=True)
+class SetHome:
+    """DO_SET_HOME's new home: the vehicle's current position (``current``) or the one given [deg]."""
+
+    current: bool
+    lat_deg: float = math.nan
+    lon_deg: float = math.nan
+
+
+@dataclass(frozen=True)
 class CommandRequest:
     """What a command asks for: an event for the executive, or a message to send."""
 
@@ -86,6 +96,8 @@ class CommandRequest:
     """PREFLIGHT_STORAGE: its param1 (``link/param_storage.py``)"""
     reposition: Reposition | None = None
     """DO_REPOSITION: where to hold"""
+    set_home: SetHome | None = None
+    """DO_SET_HOME: where home is to be"""
     pause: bool | None = None
     """DO_PAUSE_CONTINUE: True pause, False continue"""
     speed_m_s: float | None = None
@@ -200,6 +212,8 @@ def decode_command(msg) -> CommandRequest:
             return CommandRequest(cmd, refusal=f"change speed: param2 must be a speed > 0 [m/s], -1 (no change) or -2 "
                                                 f"(the default), got {p[1]:g}")
         return CommandRequest(cmd, speed_m_s=float(p[1]))
+    if cmd == mavlink.MAV_CMD_DO_SET_HOME:
+        return _set_home(msg, cmd, p)
     if cmd == mavlink.MAV_CMD_PREFLIGHT_STORAGE:  # its param2 (missions) and param3 (logs): nothing kept to do
         return CommandRequest(cmd, storage_action=float(p[0]))
     if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
@@ -236,6 +250,24 @@ def _reposition(msg, cmd: int, p: list[float]) -> CommandRequest:
         return CommandRequest(cmd, refusal="reposition: the altitude and the yaw must be finite or NaN")
     speed = None if not math.isfinite(p[0]) or p[0] <= 0.0 else float(p[0])
     return CommandRequest(cmd, reposition=Reposition(lat, lon, alt, relative, speed, float(p[3])))
+
+
+def _set_home(msg, cmd: int, p: list[float]) -> CommandRequest:
+    """DO_SET_HOME (common.xml): p1 1 "use current location", 0 the location given (a COMMAND_INT's x, y [degE7]
+    in a global frame, a COMMAND_LONG's p5, p6 [deg]); PX4's Commander reads it so and refuses a location that is
+    not finite. The altitude is not used: home is on the ground, which is flat in this vehicle's world."""
+    if p[0] > 0.5:
+        return CommandRequest(cmd, set_home=SetHome(True))
+    if msg.get_type() == "COMMAND_INT":
+        if msg.frame not in GLOBAL_FRAMES:
+            return CommandRequest(cmd, refusal=_frame_refusal("set home", msg.frame))
+        lat, lon = (math.nan if v == INT32_MAX else v * 1e-7 for v in (msg.x, msg.y))
+    else:
+        lat, lon = float(msg.param5), float(msg.param6)
+    if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0):
+        return CommandRequest(cmd, refusal=f"set home: latitude {lat:g} and longitude {lon:g} must be given, within "
+                                            f"+-90 and +-180 deg (or param1 1: the current position)")
+    return CommandRequest(cmd, set_home=SetHome(False, lat, lon))
 
 
 def takeoff_refusal(above_home_m: float) -> str | None:

@@ -77,7 +77,14 @@ from flightstack.estimation.health import SensorHealth
 from flightstack.link import modes
 from flightstack.link import telemetry as tm
 from flightstack.link.background import BackgroundWork, Done
-from flightstack.link.commands import Reposition, autopilot_version, command_ack, decode_command, takeoff_refusal
+from flightstack.link.commands import (
+    Reposition,
+    SetHome,
+    autopilot_version,
+    command_ack,
+    decode_command,
+    takeoff_refusal,
+)
 from flightstack.link.hil import battery_message
 from flightstack.link.intervals import LinkRates, capacity_bytes_per_s
 from flightstack.link.param_storage import Autosave, SaveWriter, preflight_storage
@@ -484,6 +491,9 @@ class GroundLink:
         if req.reposition is not None:
             self._reposition(msg, req.reposition, link, state, time_usec)
             return
+        if req.set_home is not None:
+            self._set_home(msg, req.set_home, link, state)
+            return
         if req.pause is not None:
             self._pause_continue(msg, req.pause, link, state, time_usec)
             return
@@ -635,6 +645,28 @@ class GroundLink:
         on_ground = not self.executive.mode.airborne
         self._answer(msg, self.executive.reposition(state, time_usec, target, r.speed_m_s, yaw), link,
                      state_refusal=on_ground)
+
+    def _set_home(self, msg, h: SetHome, link: int, state: State) -> None:
+        """MAV_CMD_DO_SET_HOME: home at the vehicle's position or the one given, on the ground below it (the
+        ground is level at the current home's height), at most the reposition distance from the vehicle; the new
+        HOME_POSITION to every link at once. Refused DENIED, with the reason, beyond that distance."""
+        if h.current:
+            x, y = float(state.pos[0]), float(state.pos[1])
+        else:
+            x, y, _ = geodetic_to_enu((h.lat_deg, h.lon_deg, self.origin_lla[2]), self.origin_lla)
+        limit = self.missions.limits.max_distance_m
+        distance = math.hypot(x - float(state.pos[0]), y - float(state.pos[1]))
+        if distance > limit:
+            self.say(mavlink.MAV_SEVERITY_WARNING, f"set home refused: {distance:.0f} m from the vehicle, more than "
+                                                   f"the {limit:g} m a return may fly")
+            self._ack(msg, mavlink.MAV_RESULT_DENIED, link)
+            return
+        home = self._home_enu()
+        self.executive.set_home(np.array([x, y]), 0.0 if home is None else float(home[2]))
+        self._ack(msg, mavlink.MAV_RESULT_ACCEPTED, link)
+        lat, lon, _ = enu_to_geodetic(self.executive.home, self.origin_lla)
+        self.say(mavlink.MAV_SEVERITY_INFO, f"home set: {lat:.7f}, {lon:.7f}")
+        self._send([self._home_message()])
 
     def _pause_continue(self, msg, pause: bool, link: int, state: State, time_usec: int) -> None:
         """MAV_CMD_DO_PAUSE_CONTINUE: pause is HOLD where the vehicle stops; continue flies the paused mission on

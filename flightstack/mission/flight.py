@@ -258,8 +258,12 @@ class FlightExecutive:
         self.mode = Mode.DISARMED
         self.phase: Phase | None = None
         self.home: np.ndarray | None = None
-        """where the vehicle armed [m] ENU (an airborne start: on the ground, z = 0, below the mission's start); the
-        ground is taken to be level at its height"""
+        """where the vehicle armed [m] ENU (an airborne start: on the ground, z = 0, below the mission's start), or
+        where a ground station set it (``set_home``); the ground is taken to be level at its height"""
+        self.home_commanded = False
+        """home was set by a command: arming keeps it (as PX4 keeps a home set by MAV_CMD_DO_SET_HOME)"""
+        self._armed_at: np.ndarray | None = None
+        """where the vehicle armed [m] ENU: a takeoff climbs from there (home, unless a command moved it)"""
         self.finished = False
         """autostart: the flight is over (landed and disarmed)"""
         self.prearm: str | None = None
@@ -286,6 +290,7 @@ class FlightExecutive:
             self.mode = Mode.MISSION
             start = self.mission.start
             self.home = np.array([start.pos[0], start.pos[1], 0.0])  # on the ground (z = 0) below: LAND, RTL
+            self._armed_at = self.home
             # it hovers at the end, with autostart too: it stands for the in-process loop's flight, which ends so
             self._enter(AIRBORNE_START, _Flying(Event.START, 0, start.pos, start.yaw_rad if math.isfinite(start.yaw_rad)
                                                 else 0.0), autostart=False)
@@ -345,6 +350,12 @@ class FlightExecutive:
         ``altitude_m``: TAKEOFF's altitude [m] world ENU z (None: the mission's). A refusal leaves everything as
         it was and says why; so does a HOLD, LAND or RTL in the mode it names (accepted: a client's repeat)."""
         return self._fire(event, state, time_usec, altitude_m=altitude_m)
+
+    def set_home(self, xy: np.ndarray, ground_z: float) -> None:
+        """Home moved to ``xy`` [m] ENU on the ground at ``ground_z`` [m], kept through the next arming. A return
+        under way keeps flying to where it set out for (as PX4's RTL does)."""
+        self.home = np.array([float(xy[0]), float(xy[1]), float(ground_z)])
+        self.home_commanded = True
 
     def reposition(self, state: State, time_usec: int, target_m: np.ndarray | None = None,
                    speed_m_s: float | None = None, yaw_rad: float | None = None) -> Transition:
@@ -425,12 +436,15 @@ class FlightExecutive:
         if self.mode is not Mode.MISSION:
             self._targets = []
         if event is Event.ARM:
-            self.home, self._home_yaw, self.finished = np.array(state.pos, float), float(state.euler[2]), False
+            self._armed_at = np.array(state.pos, float)
+            if not self.home_commanded:
+                self.home = self._armed_at
+            self._home_yaw, self.finished = float(state.euler[2]), False
         elif self.mode is Mode.DISARMED:
             self._end_flight()
         elif entry.moves:
             here = self._here(time_usec + self.period_usec).sample if self.phase is not None else None
-            pos, yaw = (np.asarray(here.pos, float), float(here.yaw)) if here is not None else (self.home,
+            pos, yaw = (np.asarray(here.pos, float), float(here.yaw)) if here is not None else (self._armed_at,
                                                                                              self._home_yaw)
             flying = _Flying(event, time_usec + self.period_usec, pos, yaw, altitude_m, goto)
             self._enter(entry, flying)
@@ -475,14 +489,15 @@ class FlightExecutive:
             f.pos = stop.end
 
     def _climb(self, f: _Flying) -> None:
-        s, home, altitude_m = self.settings, self.home, f.altitude_m
+        """Straight up from where the vehicle armed, to an altitude above home's ground."""
+        s, ground, start, altitude_m = self.settings, self.home[2], self._armed_at, f.altitude_m
         if altitude_m is None and f.event is not Event.START:
-            altitude_m = home[2] + s.takeoff_alt_m
+            altitude_m = ground + s.takeoff_alt_m
         if altitude_m is None:
             altitude_m = (self.mission.takeoff_alt_m if self.mission.takeoff_alt_m is not None
                           else float(self.mission.start.pos[2]))
-        top = np.array([home[0], home[1], max(altitude_m, home[2] + s.takeoff_alt_min_m)])
-        self._fly_to(f, top, s.climb_speed_m_s, start=home)
+        top = np.array([start[0], start[1], max(altitude_m, ground + s.takeoff_alt_min_m)])
+        self._fly_to(f, top, s.climb_speed_m_s, start=start)
 
     def _transit(self, f: _Flying) -> None:
         start = self.mission.start

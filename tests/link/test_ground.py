@@ -1005,3 +1005,40 @@ def test_a_fault_in_a_service_is_said_and_contained_and_the_vehicle_flies_on(cap
     assert rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
     rig.tick(260)
     assert rig.endpoint.of("HEARTBEAT") and rig.executive.mode is Mode.ARMED
+
+
+@pytest.mark.timeout(120)
+def test_set_home_moves_where_a_return_lands_is_kept_through_arming_and_refuses_what_it_cannot_do():
+    """MAV_CMD_DO_SET_HOME: a given location before arming stays home when the vehicle arms (PX4 keeps a commanded
+    home); RTL then lands there; in flight 'use current' makes the hover point home; a location beyond the
+    reposition distance, or none, is refused with the reason and home stays."""
+    rig = Rig()
+    rig.tick(10)
+    origin = LoopSettings().origin_lla
+    lat, lon, _ = enu_to_geodetic([4.0, -3.0, 0.0], origin)
+    assert command_int(rig, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_DO_SET_HOME, 0, 0, 0, math.nan,
+                       round(lat * 1e7), round(lon * 1e7), HOME_AMSL_M) == mavlink.MAV_RESULT_ACCEPTED
+    home = rig.endpoint.of("HOME_POSITION")[-1]
+    assert abs(home.latitude - round(lat * 1e7)) <= 1 and abs(home.longitude - round(lon * 1e7)) <= 1
+    assert np.allclose(rig.executive.home, [4.0, -3.0, 0.0], atol=0.02)  # degE7: about a centimetre
+    set_at = rig.executive.home.copy()
+    far_lat, far_lon, _ = enu_to_geodetic([5000.0, 0.0, 0.0], origin)
+    assert rig.command(mavlink.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, far_lat, far_lon, HOME_AMSL_M) == \
+        mavlink.MAV_RESULT_DENIED
+    assert "set home refused: 5000 m from the vehicle" in texts(rig.endpoint)
+    assert rig.command(mavlink.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, math.nan, math.nan, 0) == mavlink.MAV_RESULT_DENIED
+    assert np.array_equal(rig.executive.home, set_at)  # the refusals kept it
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert np.array_equal(rig.executive.home, set_at)  # arming kept it
+    rig.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, HOME_AMSL_M + 2.0)
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 20.0, "hold after the takeoff")
+    assert rig.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == mavlink.MAV_RESULT_ACCEPTED
+    rig.until(lambda: rig.executive.mode is Mode.DISARMED, 60.0, "the return's touchdown")
+    assert np.linalg.norm(rig.world.plant.pos[:2] - [4.0, -3.0]) < 0.1 and rig.world.plant.on_ground
+    # in flight, the current position
+    rig.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    rig.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, HOME_AMSL_M + 2.0)
+    rig.until(lambda: rig.executive.mode is Mode.HOLD, 20.0, "hold after the second takeoff")
+    here = rig.world.plant.pos.copy()
+    assert rig.command(mavlink.MAV_CMD_DO_SET_HOME, 1) == mavlink.MAV_RESULT_ACCEPTED
+    assert np.allclose(rig.executive.home[:2], here[:2], atol=0.05) and rig.executive.home[2] == set_at[2]
