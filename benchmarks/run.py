@@ -33,7 +33,10 @@ Rows:
   run's real-time factor (plant, sensors and logging included); the references are
   computed once per run in one vectorized pass (trajectory sample and flatness map), whose
   cost is shown per tick as its own row; and each stage of a tick alone (estimate,
-  delay-compensation predictor, control law, per controller, and the mixer);
+  delay-compensation predictor, control law, per controller, and the mixer), compiled and then
+  the same code interpreted (NUMBA_DISABLE_JIT=1, in a subprocess);
+* vehicle kernels: the first call of every controller's compiled kernels in a new process,
+  with numba's cache empty (the compile a new install pays once) and loaded from it;
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -151,12 +155,34 @@ def planning_rows(repeat: int) -> dict[str, float]:
 
 
 def control_rows() -> dict[str, float]:
-    from flightstack.control.pipeline import ControlPipeline, ReferenceTable
-    from flightstack.control.registry import CONTROLLERS, make_controller
+    from flightstack.control.pipeline import ReferenceTable
+    from flightstack.control.registry import CONTROLLERS
     from flightstack.mission.scenarios import thesis_flights
     from flightstack.model.flatness import FlatnessMap
     from flightstack.params import VehicleParams
     from sitl.batch import run_closed_loop
+
+    p = VehicleParams()
+    traj = thesis_flights(p)["spiral4"]
+    rows: dict[str, float] = {}
+    for name in CONTROLLERS:
+        s = run_closed_loop(name, traj, p).summary()
+        rows[f"step_{name}_median_us"] = s["step_us_median"]
+        rows[f"step_{name}_p99_us"] = s["step_us_p99"]
+        rows[f"loop_{name}_rtf"] = s["real_time_factor"]
+    rows.update(stage_rows())
+    t0 = time.perf_counter()
+    table = ReferenceTable(traj, FlatnessMap(p), 250.0)
+    rows["reference_table_per_tick_us"] = (time.perf_counter() - t0) / len(table) * 1e6
+    return rows
+
+
+def stage_rows() -> dict[str, float]:
+    """Each stage of a tick alone, per controller, and the mixer (also run interpreted: ``interpreted_stage_rows``)."""
+    from flightstack.control.pipeline import ControlPipeline
+    from flightstack.control.registry import CONTROLLERS, make_controller
+    from flightstack.mission.scenarios import thesis_flights
+    from flightstack.params import VehicleParams
     from sitl.world import World
 
     p = VehicleParams()
@@ -165,10 +191,6 @@ def control_rows() -> dict[str, float]:
     m = world.sample()  # one measurement, as a tick gets it
     rows: dict[str, float] = {}
     for name in CONTROLLERS:
-        s = run_closed_loop(name, traj, p).summary()
-        rows[f"step_{name}_median_us"] = s["step_us_median"]
-        rows[f"step_{name}_p99_us"] = s["step_us_p99"]
-        rows[f"loop_{name}_rtf"] = s["real_time_factor"]
         pipe = ControlPipeline.following(make_controller(name, p, 250.0), traj)
         c, e = pipe.controller, pipe.estimator
         pipe.reset(e.estimate(m))
@@ -177,9 +199,32 @@ def control_rows() -> dict[str, float]:
         rows[f"stage_{name}_predict_us"] = _median_us(lambda e=e, x=state, u=pipe.applied: e.predict(x, u, 0.004), 1000)
         rows[f"stage_{name}_control_us"] = _median_us(lambda c=c, x=state, r=ref: c.control(x, r), 1000)
     rows["stage_mixer_us"] = _median_us(lambda: pipe.mixer.allocate(p.weight_n, np.array([0.01, -0.01, 0.002])), 2000)
-    t0 = time.perf_counter()
-    table = ReferenceTable(traj, FlatnessMap(p), 250.0)
-    rows["reference_table_per_tick_us"] = (time.perf_counter() - t0) / len(table) * 1e6
+    return rows
+
+
+def interpreted_stage_rows() -> dict[str, float]:
+    """``stage_rows`` with NUMBA_DISABLE_JIT=1 (in a subprocess): the same kernels run by the interpreter, the
+    "before" of compiling the vehicle's tick (keys ``..._interpreted_us``)."""
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    code = "import json; from benchmarks.run import stage_rows; print(json.dumps(stage_rows()))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600, check=True)
+    rows = json.loads(out.stdout.strip().splitlines()[-1])
+    return {key.replace("_us", "_interpreted_us"): value for key, value in rows.items()}
+
+
+def vehicle_compile_rows() -> dict[str, float]:
+    """The first-call cost of the vehicle's kernels (``control.registry.warm_up``, every controller) with numba's
+    cache empty (a new temporary ``NUMBA_CACHE_DIR``) and then loaded from it, each in a new process; the
+    imports and controller designs the two share are in both."""
+    code = ("import time; t = time.perf_counter(); from flightstack.control.registry import warm_up; warm_up(); "
+            "print(time.perf_counter() - t)")
+    rows = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for key in ("vehicle_kernels_cold_s", "vehicle_kernels_cached_s"):
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600,
+                                 check=True)
+            rows[key] = float(out.stdout.strip().splitlines()[-1])
     return rows
 
 
@@ -380,6 +425,11 @@ ROWS = [
     *[(f"control stage, {name}: {stage}", f"stage_{name}_{stage}_us", "us")
       for name in ("successive", "lqg", "feedback_lin", "geometric") for stage in ("estimate", "predict", "control")],
     ("control stage: mixer", "stage_mixer_us", "us"),
+    *[(f"  the same, interpreted (NUMBA_DISABLE_JIT=1): {name} {stage}", f"stage_{name}_{stage}_interpreted_us", "us")
+      for name in ("successive", "lqg", "feedback_lin", "geometric") for stage in ("estimate", "predict", "control")],
+    ("  the same, interpreted: mixer", "stage_mixer_interpreted_us", "us"),
+    ("vehicle kernels, first call with numba's cache empty", "vehicle_kernels_cold_s", "s"),
+    ("vehicle kernels, first call loaded from the cache", "vehicle_kernels_cached_s", "s"),
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
     ("link codec, HIL_SENSOR + ODOMETRY out and decoded", "link_down_us", "us"),
     ("link codec, HIL_ACTUATOR_CONTROLS back and decoded", "link_up_us", "us"),
@@ -404,6 +454,8 @@ def main(argv: list[str] | None = None) -> int:
     results = {**plant_rows(steps), **body_derivative_rows(), **model_rows(), **planning_rows(1 if args.quick else 3),
                **control_rows(), **link_rows(), **lockstep_rows(), **uploaded_mission_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
+    results.update(interpreted_stage_rows())
+    results.update(vehicle_compile_rows())
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
