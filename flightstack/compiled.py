@@ -62,13 +62,32 @@ def euler_rate_from_body_rate(euler: np.ndarray, body_rate: np.ndarray, out: np.
 
 
 @njit(cache=True)
+def _rate_map(euler: np.ndarray, euler_rate: np.ndarray) -> tuple:
+    """(Omega = W eta_dot, W_dot eta_dot) as two 3-tuples, and (cos theta, sin theta, cos psi, sin psi)."""
+    theta, psi = euler[1], euler[2]
+    dphi, dtheta, dpsi = euler_rate[0], euler_rate[1], euler_rate[2]
+    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+    omega = (cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi)
+    w_dot_eta_dot = ((-sp * dpsi * ct - cp * st * dtheta) * dphi + cp * dpsi * dtheta,
+                     (-cp * dpsi * ct + sp * st * dtheta) * dphi - sp * dpsi * dtheta,
+                     ct * dtheta * dphi)
+    return omega, w_dot_eta_dot, (ct, st, cp, sp)
+
+
+@njit(cache=True)
+def _gyroscopic(J: np.ndarray, w: tuple) -> tuple:
+    """Omega x (J Omega) [N m] as a 3-tuple."""
+    hx = J[0, 0] * w[0] + J[0, 1] * w[1] + J[0, 2] * w[2]
+    hy = J[1, 0] * w[0] + J[1, 1] * w[1] + J[1, 2] * w[2]
+    hz = J[2, 0] * w[0] + J[2, 1] * w[1] + J[2, 2] * w[2]
+    return w[1] * hz - w[2] * hy, w[2] * hx - w[0] * hz, w[0] * hy - w[1] * hx
+
+
+@njit(cache=True)
 def body_rate_from_euler_rate(euler: np.ndarray, euler_rate: np.ndarray, out: np.ndarray) -> None:
     """Omega = W(theta, psi) eta_dot into ``out`` (3,)."""
-    ct, st, cp, sp = math.cos(euler[1]), math.sin(euler[1]), math.cos(euler[2]), math.sin(euler[2])
-    dphi, dtheta, dpsi = euler_rate[0], euler_rate[1], euler_rate[2]
-    out[0] = cp * ct * dphi + sp * dtheta
-    out[1] = -sp * ct * dphi + cp * dtheta
-    out[2] = st * dphi + dpsi
+    omega, _, _ = _rate_map(euler, euler_rate)
+    out[0], out[1], out[2] = omega
 
 
 @njit(cache=True)
@@ -84,22 +103,13 @@ def euler_acc_from_torque(inertia: np.ndarray, inertia_inv: np.ndarray, euler: n
                           torque: np.ndarray, out: np.ndarray) -> bool:
     """Forward dynamics eta_ddot = W^-1 (J^-1 (tau - Omega x J Omega) - W_dot eta_dot) into ``out`` (3,);
     False at the rate map's singularity."""
-    theta, psi = euler[1], euler[2]
-    dphi, dtheta, dpsi = euler_rate[0], euler_rate[1], euler_rate[2]
-    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    wx, wy, wz = cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi
-    wdx = (-sp * dpsi * ct - cp * st * dtheta) * dphi + cp * dpsi * dtheta
-    wdy = (-cp * dpsi * ct + sp * st * dtheta) * dphi - sp * dpsi * dtheta
-    wdz = ct * dtheta * dphi
-    J, Ji = inertia, inertia_inv
-    hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
-    hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
-    hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
-    nx, ny, nz = torque[0] - (wy * hz - wz * hy), torque[1] - (wz * hx - wx * hz), torque[2] - (wx * hy - wy * hx)
+    omega, wd, _ = _rate_map(euler, euler_rate)
+    gyro = _gyroscopic(inertia, omega)
+    nx, ny, nz = torque[0] - gyro[0], torque[1] - gyro[1], torque[2] - gyro[2]
+    Ji = inertia_inv
     body_acc = np.empty(3)
-    body_acc[0] = Ji[0, 0] * nx + Ji[0, 1] * ny + Ji[0, 2] * nz - wdx
-    body_acc[1] = Ji[1, 0] * nx + Ji[1, 1] * ny + Ji[1, 2] * nz - wdy
-    body_acc[2] = Ji[2, 0] * nx + Ji[2, 1] * ny + Ji[2, 2] * nz - wdz
+    for i in range(3):
+        body_acc[i] = Ji[i, 0] * nx + Ji[i, 1] * ny + Ji[i, 2] * nz - wd[i]
     return euler_rate_from_body_rate(euler, body_acc, out)
 
 
@@ -107,21 +117,13 @@ def euler_acc_from_torque(inertia: np.ndarray, inertia_inv: np.ndarray, euler: n
 def torque_from_euler(inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, euler_acc: np.ndarray,
                       out: np.ndarray) -> None:
     """Inverse dynamics tau = J (W eta_ddot + W_dot eta_dot) + Omega x J Omega [N m] into ``out`` (3,)."""
-    theta, psi = euler[1], euler[2]
-    dphi, dtheta, dpsi = euler_rate[0], euler_rate[1], euler_rate[2]
-    ct, st, cp, sp = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    wx, wy, wz = cp * ct * dphi + sp * dtheta, -sp * ct * dphi + cp * dtheta, st * dphi + dpsi
+    omega, wd, (ct, st, cp, sp) = _rate_map(euler, euler_rate)
     ax, ay, az = euler_acc[0], euler_acc[1], euler_acc[2]
-    dx = cp * ct * ax + sp * ay + (-sp * dpsi * ct - cp * st * dtheta) * dphi + cp * dpsi * dtheta
-    dy = -sp * ct * ax + cp * ay + (-cp * dpsi * ct + sp * st * dtheta) * dphi - sp * dpsi * dtheta
-    dz = st * ax + az + ct * dtheta * dphi
+    d = (cp * ct * ax + sp * ay + wd[0], -sp * ct * ax + cp * ay + wd[1], st * ax + az + wd[2])  # Omega_dot
+    gyro = _gyroscopic(inertia, omega)
     J = inertia
-    hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
-    hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
-    hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
-    out[0] = J[0, 0] * dx + J[0, 1] * dy + J[0, 2] * dz + (wy * hz - wz * hy)
-    out[1] = J[1, 0] * dx + J[1, 1] * dy + J[1, 2] * dz + (wz * hx - wx * hz)
-    out[2] = J[2, 0] * dx + J[2, 1] * dy + J[2, 2] * dz + (wx * hy - wy * hx)
+    for i in range(3):
+        out[i] = J[i, 0] * d[0] + J[i, 1] * d[1] + J[i, 2] * d[2] + gyro[i]
 
 
 # --- the predictor (estimation/base.py) --------------------------------------------------------------------------

@@ -174,6 +174,10 @@ class State:
     mass_kg: float | None = None
     """the vehicle's mass [kg] as estimated online (``estimation/direct.py``), None: the model's"""
 
+    def vector(self) -> np.ndarray:
+        """x = (xi, xi_dot, eta, eta_dot) (12,), the state the controllers' models and kernels take."""
+        return np.concatenate([self.pos, self.vel, self.euler, self.euler_rate])
+
 
 @dataclass(frozen=True)
 class Command:

@@ -7,8 +7,8 @@ otherwise the motors are commanded to stop. In flight the estimate is the pipeli
 estimator's (a Kalman filter for ``lqg``); on the ground, with the rotors stopped and the
 vehicle resting on its feet where no flight model holds, it is the measurement read
 directly, and the estimator starts from it at takeoff (that sample's estimate is the
-measurement's; the next one is the estimator's first step). The wiring (``loop.py``) feeds samples in and sends the output; tests feed the
-same class from an in-process plant.
+measurement's; the next one is the estimator's first step). The wiring (``loop.py``) feeds
+samples in and sends the output; tests feed the same class from an in-process plant.
 
 The controller starts from the measured state on the tick the vehicle starts flying:
 at takeoff the rotors were stopped, so the delay compensation starts from zero thrust;

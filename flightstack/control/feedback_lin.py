@@ -182,7 +182,7 @@ class FeedbackLinearization(Controller):
         """e (14,) in ``ERROR_NAMES`` order, the acceleration and jerk the model's at this state (compiled)."""
         s = reference.sample
         e, direction, drift = np.empty(N_ERROR), np.empty((6, 3)), np.empty(4)
-        compiled.feedback_lin_error(_mass(self, state), self.params.gravity_m_s2, _vector(state), self.thrust_n,
+        compiled.feedback_lin_error(_mass(self, state), self.params.gravity_m_s2, state.vector(), self.thrust_n,
                                     self.thrust_rate_n_s, s.pos, s.vel, s.acc, s.jerk, float(s.yaw),
                                     float(s.yaw_rate), direction, drift, e)
         return e
@@ -194,7 +194,7 @@ class FeedbackLinearization(Controller):
         torque, v, u = np.empty(3), np.empty(4), np.empty(4)
         lo, hi = self.thrust_range
         mean = compiled.feedback_lin_law(_mass(self, state), self.params.gravity_m_s2, self.inertia, self.K,
-                                         self.f_min, self.period_s, lo, hi, _vector(state), self._thrust_state,
+                                         self.f_min, self.period_s, lo, hi, state.vector(), self._thrust_state,
                                          s.pos, s.vel, s.acc, s.jerk, s.snap, float(s.yaw), float(s.yaw_rate),
                                          float(s.yaw_acc), torque, v, u)
         self.last_v, self.last_u = v, u
@@ -217,10 +217,6 @@ class FeedbackLinearization(Controller):
     @thrust_rate_n_s.setter
     def thrust_rate_n_s(self, value: float) -> None:
         self._thrust_state[1] = value
-
-
-def _vector(state: State) -> np.ndarray:
-    return np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
 
 
 def _mass(controller: Controller, state: State) -> float:

@@ -74,7 +74,6 @@ class ThrustDirection:
     b_thth: np.ndarray
     cos_theta: float
 
-
     def rows(self) -> np.ndarray:
         """(6, 3): b, b_ph, b_th, b_phph, b_phth, b_thth, as the compiled law holds them."""
         return np.array([self.b, self.b_ph, self.b_th, self.b_phph, self.b_phth, self.b_thth])

@@ -159,7 +159,7 @@ class Geometric(Controller):
     def control(self, state: State, reference: Reference) -> Wrench:
         """The law of the module docstring, compiled (``compiled.geometric_law``)."""
         s = reference.sample
-        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        x = state.vector()
         torque = np.empty(3)
         thrust = compiled.geometric_law(self.mass, self.params.gravity_m_s2, self.inertia_diag, self.kx, self.kv,
                                         self.kR, self.kOmega, x, np.asarray(state.body_rate, dtype=float), s.pos,

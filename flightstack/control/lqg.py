@@ -223,7 +223,7 @@ class LQG(Controller):
         """u = u_ref - K T delta~x (2.40, 2.41), the torque back from the psi = 0 coordinates; compiled
         (``compiled.lqg_law``)."""
         s = reference.sample
-        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        x = state.vector()
         ref_x = np.concatenate([s.pos, s.vel, reference.euler, reference.euler_rate])
         torque = np.empty(3)
         thrust = compiled.lqg_law(self.KT, self.inertia, self.inertia_inv, x, ref_x, float(reference.thrust),

@@ -48,7 +48,7 @@ def warm_up() -> None:
         weights = {"mass_tau_s": 1.0} if name == "feedback_lin" else {}
         pipeline = ControlPipeline.following(make_controller(name, params, 250.0, **weights), hover)
         for k in range(2):
-            m = SensorData(4000 * k, z, np.array([0.0, 0.0, params.gravity_m_s2]), hover.sample(0.0).pos, z.copy(),
+            m = SensorData(4000 * k, z, np.array([0.0, 0.0, params.gravity_m_s2]), hover.sample(0.0).pos, z,
                            quat_from_euler(z), z)
             if k == 0:
                 pipeline.reset(pipeline.estimate(m))

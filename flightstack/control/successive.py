@@ -84,7 +84,7 @@ class SuccessiveLinearization(Controller):
         tau~ = eta_ref'' - K_eta e_eta, (2.14) the torque by the exact inverse dynamics; compiled
         (``compiled.successive_law``)."""
         s = reference.sample
-        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        x = state.vector()
         torque = np.empty(3)
         p = self.params
         thrust = compiled.successive_law(p.mass_kg, p.gravity_m_s2, self.inertia, self.outer.K, self.inner.K, x,

@@ -61,7 +61,7 @@ def model_accelerations(params: VehicleParams, state: State, wrench: Wrench,
 def predict_state(params: VehicleParams, state: State, wrench: Wrench, dt_s: float) -> State:
     """The model's state ``dt_s`` later under the held ``wrench`` (second-order Taylor step, compiled:
     ``compiled.predict``); the mass the state carries (an estimate) in place of the model's when it has one."""
-    x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+    x = state.vector()
     out = np.empty(12)
     mass = params.mass_kg if state.mass_kg is None else state.mass_kg
     if not compiled.predict(mass, params.gravity_m_s2, params.inertia_kg_m2, params.inertia_inv_1_kg_m2, x,
@@ -70,6 +70,36 @@ def predict_state(params: VehicleParams, state: State, wrench: Wrench, dt_s: flo
     euler, euler_rate = out[6:9], out[9:12]
     return State(state.time_usec + round(dt_s * 1e6), out[0:3], out[3:6], euler, euler_rate,
                  body_rate_from_euler_rate(euler, euler_rate), state.mass_kg)
+
+
+class AppliedHistory:
+    """What the actuators held, as the pipeline reported it: the wrenches applied from their times on, and the
+    one in force before any report (given at ``start``). Only the newest records are kept: a query drops those
+    older than the one it returns (estimators ask in time order)."""
+
+    def __init__(self, wrench: Wrench):
+        self.start(wrench)
+
+    def start(self, wrench: Wrench | None = None) -> None:
+        """Forget every record; ``wrench`` (None: the one given last) is in force until the first."""
+        if wrench is not None:
+            self._before = (float(wrench[0]), np.asarray(wrench[1], float))
+        self._records: list[tuple[int, Wrench]] = []
+
+    def record(self, time_usec: int, wrench: Wrench) -> None:
+        """``wrench`` is held from ``time_usec`` [us] on (times reported in increasing order)."""
+        self._records.append((int(time_usec), (float(wrench[0]), np.asarray(wrench[1], float))))
+
+    def at(self, time_usec: int) -> Wrench:
+        """The wrench in force at ``time_usec``: the latest applied at or before it (the start's before any)."""
+        records = self._records
+        i = len(records) - 1
+        while i >= 0 and records[i][0] > time_usec:
+            i -= 1
+        if i < 0:
+            return self._before
+        del records[:i]
+        return records[0][1]
 
 
 class Estimator(ABC):

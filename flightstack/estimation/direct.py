@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from flightstack.estimation.base import Estimator, Wrench
+from flightstack.estimation.base import AppliedHistory, Estimator, Wrench
 from flightstack.messages import Reference, SensorData, State
 from flightstack.model.attitude import euler_from_quat, euler_rate_from_body_rate
 from flightstack.params import VehicleParams
@@ -51,14 +51,14 @@ class DirectEstimator(Estimator):
         self.mass_gain = None if mass_tau_s is None else 1.0 - math.exp(-period_s / mass_tau_s)
         """low-pass gain per sample of the online mass estimate, None when it is off"""
         self.min_thrust_n = float(min_thrust_n)
-        self._held: list[tuple[int, float]] = []
+        self._held = AppliedHistory((params.weight_n, np.zeros(3)))
         self.reset(None, (params.weight_n, np.zeros(3)))
 
     def reset(self, state: State | None, wrench: Wrench) -> None:
-        """The mass estimate back to the model's; ``wrench`` held from ``state``'s time."""
+        """The mass estimate back to the model's; ``wrench`` held until the pipeline reports another."""
         self.inv_mass = 1.0 / self.params.mass_kg
         """1 / m [1/kg] of the estimate (the model's, or the online estimate)"""
-        self._held = [(-1 if state is None else int(state.time_usec) - 1, float(wrench[0]))]
+        self._held.start(wrench)
 
     @property
     def mass_kg(self) -> float:
@@ -66,22 +66,13 @@ class DirectEstimator(Estimator):
 
     def applied(self, time_usec: int, wrench: Wrench, reference: Reference) -> None:
         if self.mass_gain is not None:
-            self._held.append((int(time_usec), float(wrench[0])))
-
-    def _thrust_before(self, time_usec: int) -> float:
-        """The thrust held just before ``time_usec``: the latest applied before it (older records dropped)."""
-        held = self._held
-        i = len(held) - 1
-        while i > 0 and held[i][0] >= time_usec:
-            i -= 1
-        del held[:i]
-        return held[0][1]
+            self._held.record(time_usec, wrench)
 
     def estimate(self, measurement: SensorData) -> State:
         state = state_from_measurement(measurement)
         if self.mass_gain is None:
             return state
-        held = self._thrust_before(measurement.time_usec)
+        held = self._held.at(measurement.time_usec - 1)[0]  # the thrust held just before the sample (integer us)
         if held > self.min_thrust_n:
             sample = float(measurement.accel[2]) / held  # body-z specific force per newton: 1 / m
             inv = self.inv_mass + self.mass_gain * (sample - self.inv_mass)

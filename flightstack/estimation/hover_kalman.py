@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightstack.estimation.base import Estimator, Wrench, predict_state
+from flightstack.estimation.base import AppliedHistory, Estimator, Wrench, predict_state
 from flightstack.estimation.kalman import (
     ATT,
     N_INPUT,
@@ -75,9 +75,8 @@ class KalmanEstimator(Estimator):
         self.initial_covariance = np.asarray(initial_covariance, float)
         self.inertia = params.inertia_kg_m2
         self.inertia_inv = np.linalg.inv(self.inertia)
-        self._held: dict[int, Wrench] = {}
+        self._held = AppliedHistory((params.weight_n, np.zeros(3)))
         self._next_ref: tuple[int, ReferencePoint] | None = None
-        self._start_wrench: Wrench = (params.weight_n, np.zeros(3))
 
     def input_deviation(self, wrench: Wrench, ref: ReferencePoint) -> np.ndarray:
         """delta~u (2.42) of an applied wrench, relative to ``ref``, in the psi = 0 coordinates."""
@@ -88,31 +87,19 @@ class KalmanEstimator(Estimator):
         return du
 
     def applied(self, time_usec: int, wrench: Wrench, reference: Reference) -> None:
-        t = int(time_usec)
-        self._held[t] = (float(wrench[0]), np.asarray(wrench[1], float))
-        self._next_ref = (t, ReferencePoint.from_reference(reference))
+        self._held.record(time_usec, wrench)
+        self._next_ref = (int(time_usec), ReferencePoint.from_reference(reference))
 
-    def _held_at(self, time_usec: int) -> Wrench:
-        """The wrench in force at ``time_usec``: the latest applied at or before it (older records dropped)."""
-        held = [key for key in self._held if key <= time_usec]
-        if not held:
-            return self._start_wrench
-        latest = max(held)
-        for key in held:
-            if key < latest:
-                del self._held[key]
-        return self._held[latest]
-
-    def _start(self, x: np.ndarray, time_usec: int, wrench: Wrench) -> None:
+    def _start(self, x: np.ndarray, time_usec: int, wrench: Wrench | None = None) -> None:
+        """The filter at ``x``; ``wrench`` in force from then on (None: the one in force before any report)."""
         ref = ReferencePoint.hover(x[POS], float(x[YAW]), self.params.weight_n)
         self.filter.initialize(x, self.initial_covariance, ref, time_usec)
-        self._held.clear()
+        self._held.start(wrench)
         self._next_ref = None
-        self._start_wrench = (float(wrench[0]), np.asarray(wrench[1], float))
 
     def reset(self, state: State, wrench: Wrench) -> None:
         """Start the filter at ``state`` (relative to the hover trim there, until a reference arrives)."""
-        self._start(np.concatenate([state.pos, state.vel, state.euler, state.euler_rate]), state.time_usec, wrench)
+        self._start(state.vector(), state.time_usec, wrench)
 
     def estimate(self, measurement: SensorData) -> State:
         """Filter step: time update to the measurement's time (once), then the measurement update (2.42)."""
@@ -123,12 +110,12 @@ class KalmanEstimator(Estimator):
         f = self.filter
         if not f.initialized:
             rate = euler_rate_from_body_rate(euler, np.asarray(m.body_rate, float))
-            self._start(np.concatenate([y, rate]), t, self._start_wrench)
+            self._start(np.concatenate([y, rate]), t)
         dt = t - f.time_usec
         if dt < 0:
             raise ValueError(f"measurement at {t} us is older than the filter's state at {f.time_usec} us")
         if dt > 0:
-            u = self._held_at(f.time_usec)
+            u = self._held.at(f.time_usec)
             new_ref = self._next_ref[1] if self._next_ref is not None and self._next_ref[0] == t else None
             f.time_update(self.input_deviation(u, f.ref), dt, new_ref)
         f.measurement_update(y)
@@ -140,7 +127,7 @@ class KalmanEstimator(Estimator):
         dt_usec = round(dt_s * 1e6)
         if not f.initialized or state.time_usec != f.time_usec:
             return predict_state(self.params, state, wrench, dt_s)  # not the filter's estimate
-        x = np.concatenate([state.pos, state.vel, state.euler, state.euler_rate])
+        x = state.vector()
         dev = difference(x, f.ref.x)  # the filter's deviation when ``state`` is its estimate
         x_next = f.propagated(self.input_deviation(wrench, f.ref), dt_usec, dev)
         return state_from_vector(x_next, state.time_usec + dt_usec)

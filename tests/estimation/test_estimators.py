@@ -159,3 +159,18 @@ def test_in_flight_the_executive_and_the_controller_see_the_one_estimate_of_each
     assert flying > 900 and len(controlled) == flying
     # the executive saw the filter's estimate, not the measurement (1 cm of noise per axis): apart by mm
     assert apart[0] == 0.0 and 1e-3 < np.mean(apart[1:]) < 0.02
+
+
+def test_the_applied_history_gives_the_wrench_in_force_and_keeps_only_what_is_still_asked_for():
+    from flightstack.estimation.base import AppliedHistory
+
+    h = AppliedHistory((1.0, np.zeros(3)))
+    assert h.at(0)[0] == 1.0  # before any report: the start's
+    for t, f in ((4000, 2.0), (8000, 3.0), (12000, 4.0)):
+        h.record(t, (f, np.zeros(3)))
+    assert h.at(3999)[0] == 1.0 and h.at(4000)[0] == 2.0 and h.at(11999)[0] == 3.0
+    assert len(h._records) == 2  # the one at 4000 us is no longer asked for
+    h.start()
+    assert h.at(20000)[0] == 1.0  # records forgotten, the start's wrench kept
+    h.start((5.0, np.ones(3)))
+    assert h.at(0)[0] == 5.0 and np.array_equal(h.at(0)[1], np.ones(3))
