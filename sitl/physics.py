@@ -76,6 +76,15 @@ on the ground (z = 0) with zero velocity and angular velocity and its roll and p
 levelled, heading kept: an inelastic touchdown on its legs, no sinking and no bounce.
 While it rests the body states are held and only the rotors evolve; it lifts off in
 the first sub-step in which the upward force exceeds its weight.
+
+4. Sensors
+----------
+
+:func:`sample_sensors` is ``sitl/sensors.py``'s sample (its models and defaults are documented
+there): the specific force R(q)^T (a + g e_z) from the rigid body's own derivative, the white
+noise given as standard normal draws (the generator stays in Python: numba's unboxing of a
+numpy Generator costs more than the draws), every sum in the order numpy evaluates the same
+expressions, so a sample is bit for bit the one numpy computes (``tests/sitl/test_sensors.py``).
 """
 
 from __future__ import annotations
@@ -323,6 +332,61 @@ def advance(x, aux, cmd_in, dt, consts, f_ext):
     return OK
 
 
+# --- 4. sensors -------------------------------------------------------------------
+SENSOR_NOISES = ("att", "gyro", "accel", "pos", "vel", "rate")
+"""the white noises of one sample, in the order they are drawn (3 standard normals each)"""
+SAMPLE_GYRO, SAMPLE_ACCEL, SAMPLE_POS, SAMPLE_VEL, SAMPLE_QUAT, SAMPLE_RATE = (
+    slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 16), slice(16, 19))
+SAMPLE_SIZE = 19
+
+
+@njit(cache=True)
+def sample_sensors(x, consts, f_ext, on_ground, stds, draws, gyro_bias, accel_bias, out):
+    """One sample of the true state ``x`` into ``out`` (SAMPLE_SIZE): gyro [rad/s] and accelerometer
+    (specific force) [m/s^2] body FLU, position [m] and velocity [m/s] world ENU, attitude quaternion
+    (w, x, y, z), pose-system body rate [rad/s] FLU.
+
+    ``stds`` (6,) the standard deviations in SENSOR_NOISES order; ``draws`` 3 standard normals for each
+    of them that is > 0, in that order (a zero one draws nothing and adds nothing). The accelerometer
+    reads R^T (a + g e_z), a = 0 while ``on_ground``; the attitude is perturbed by a small rotation
+    dtheta (radians about a body axis): q * (cos |dtheta|/2, sin |dtheta|/2 dtheta/|dtheta|)."""
+    noise = np.zeros((6, 3))
+    k = 0
+    for i in range(6):
+        if stds[i] > 0:
+            for j in range(3):
+                noise[i, j] = 0.0 + stds[i] * draws[k]  # numpy's normal(0, std): loc + scale * z
+                k += 1
+    acc = np.zeros(BODY_SIZE)
+    if not on_ground:
+        body_derivative(x, x[13:17], consts, f_ext, acc)
+    a0, a1, a2 = acc[3], acc[4], acc[5] + consts[C_G]
+    n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    w, qx, qy, qz = x[6] / n, x[7] / n, x[8] / n, x[9] / n
+    R = ((1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)),
+         (2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)),
+         (2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)))
+    for i in range(3):
+        force = R[0][i] * a0 + R[1][i] * a1 + R[2][i] * a2
+        out[i] = x[10 + i] + gyro_bias[i] + noise[1, i]
+        out[3 + i] = force + accel_bias[i] + noise[2, i]
+        out[6 + i] = x[i] + noise[3, i]
+        out[9 + i] = x[3 + i] + noise[4, i]
+        out[16 + i] = x[10 + i] + noise[5, i]
+    d = noise[0]
+    angle = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    pw, px, py, pz = x[6], x[7], x[8], x[9]
+    if angle > 0:
+        s = math.sin(angle / 2)
+        qw, qx, qy, qz = math.cos(angle / 2), s * d[0] / angle, s * d[1] / angle, s * d[2] / angle
+        out[12] = pw * qw - px * qx - py * qy - pz * qz
+        out[13] = pw * qx + px * qw + py * qz - pz * qy
+        out[14] = pw * qy - px * qz + py * qw + pz * qx
+        out[15] = pw * qz + px * qy - py * qx + pz * qw
+    else:
+        out[12], out[13], out[14], out[15] = pw, px, py, pz
+
+
 def _warm_up_arguments() -> tuple:
     """Arguments of :func:`advance` with the types the plant passes (a resting vehicle, 1 ms)."""
     x = np.zeros(STATE_SIZE)
@@ -346,5 +410,7 @@ def kernels_cached() -> bool | None:
 
 
 def warm_up() -> None:
-    """Compile or load the cached machine code now, so the first real step is not slow."""
-    advance(*_warm_up_arguments())
+    """Compile or load the cached machine code now, so the first real step (and sample) is not slow."""
+    x, aux, cmd, dt, consts, f_ext = _warm_up_arguments()
+    advance(x, aux, cmd, dt, consts, f_ext)
+    sample_sensors(x, consts, f_ext, False, np.ones(6), np.zeros(18), np.zeros(3), np.zeros(3), np.empty(SAMPLE_SIZE))

@@ -25,45 +25,43 @@ filters are designed from the same figures. They are imported here for the plant
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import SensorData
-from flightstack.model.attitude import quat_multiply, rotation_from_quat
+from sitl.physics import (
+    SAMPLE_ACCEL,
+    SAMPLE_GYRO,
+    SAMPLE_POS,
+    SAMPLE_QUAT,
+    SAMPLE_RATE,
+    SAMPLE_SIZE,
+    SAMPLE_VEL,
+    sample_sensors,
+)
 from sitl.plant import Plant
 
 
 class SensorModel:
-    """Samples the plant's true state into ``SensorData``."""
+    """Samples the plant's true state into ``SensorData``: the noise drawn here, the sample computed by the
+    compiled ``sitl.physics.sample_sensors``."""
 
     def __init__(self, noise: SensorNoise, rng: np.random.Generator):
         self.noise = noise
         self.rng = rng
         self.gyro_bias = self._noise(noise.gyro_bias_std_rad_s)
         self.accel_bias = self._noise(noise.accel_bias_std_m_s2)
+        self._stds = np.array([noise.att_std_rad, noise.gyro_std_rad_s, noise.accel_std_m_s2, noise.pos_std_m,
+                               noise.vel_std_m_s, noise.rate_std_rad_s], dtype=float)
+        """the white noises' standard deviations, in the order they are drawn (``physics.SENSOR_NOISES``)"""
+        self._draws = 3 * int(np.count_nonzero(self._stds > 0))
 
     def _noise(self, std: float) -> np.ndarray:
         return self.rng.normal(0.0, std, 3) if std > 0 else np.zeros(3)
 
     def sample(self, plant: Plant) -> SensorData:
-        n = self.noise
-        q = plant.quat
-        R = rotation_from_quat(q)
-        omega = plant.body_rate
-        specific_force = R.T @ (plant.acceleration() + np.array([0.0, 0.0, plant.params.gravity_m_s2]))
-        dtheta = self._noise(n.att_std_rad)
-        angle = float(np.linalg.norm(dtheta))
-        if angle > 0:
-            dq = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * dtheta / angle])
-            q = quat_multiply(q, dq)
-        return SensorData(
-            time_usec=plant.time_usec,
-            gyro=omega + self.gyro_bias + self._noise(n.gyro_std_rad_s),
-            accel=specific_force + self.accel_bias + self._noise(n.accel_std_m_s2),
-            pos=plant.pos + self._noise(n.pos_std_m),
-            vel=plant.vel + self._noise(n.vel_std_m_s),
-            quat=q,
-            body_rate=omega + self._noise(n.rate_std_rad_s),
-        )
+        out = np.empty(SAMPLE_SIZE)  # a new one each sample: the SensorData's arrays are views of it
+        sample_sensors(plant.x, plant.consts, plant.wind.force, plant.on_ground, self._stds,
+                       self.rng.standard_normal(self._draws), self.gyro_bias, self.accel_bias, out)
+        return SensorData(time_usec=plant.time_usec, gyro=out[SAMPLE_GYRO], accel=out[SAMPLE_ACCEL],
+                          pos=out[SAMPLE_POS], vel=out[SAMPLE_VEL], quat=out[SAMPLE_QUAT], body_rate=out[SAMPLE_RATE])

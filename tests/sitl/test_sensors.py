@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from flightstack.model.attitude import quat_from_euler, rotation_from_quat
+from flightstack.model.attitude import quat_from_euler, quat_multiply, rotation_from_quat
 from flightstack.params import VehicleParams
 from sitl.plant import Plant
 from sitl.sensors import SensorModel, SensorNoise
@@ -60,3 +60,48 @@ def test_same_seed_same_stream():
 def test_bad_noise_setting_is_refused():
     with pytest.raises(ValueError, match="pos_std_m"):
         SensorNoise(pos_std_m=-1.0)
+
+
+def _numpy_sample(model: SensorModel, plant: Plant, rng: np.random.Generator):
+    """The sample in numpy, written as the derivation reads (the implementation before the kernel):
+    R^T (a + g e_z) + bias + noise, the attitude times a small rotation of a Gaussian rotation vector."""
+    n = model.noise
+
+    def draw(std):
+        return rng.normal(0.0, std, 3) if std > 0 else np.zeros(3)
+
+    R = rotation_from_quat(plant.quat)
+    specific_force = R.T @ (plant.acceleration() + np.array([0.0, 0.0, P.gravity_m_s2]))
+    dtheta = draw(n.att_std_rad)
+    angle = float(np.linalg.norm(dtheta))
+    q = plant.quat
+    if angle > 0:
+        q = quat_multiply(q, np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * dtheta / angle]))
+    gyro = plant.body_rate + model.gyro_bias + draw(n.gyro_std_rad_s)
+    accel = specific_force + model.accel_bias + draw(n.accel_std_m_s2)
+    pos, vel = plant.pos + draw(n.pos_std_m), plant.vel + draw(n.vel_std_m_s)
+    return gyro, accel, pos, vel, q, plant.body_rate + draw(n.rate_std_rad_s)
+
+
+@pytest.mark.parametrize("noise", [SensorNoise(), SensorNoise.off(), SensorNoise(att_std_rad=0.0, vel_std_m_s=0.0)],
+                         ids=["default", "off", "some off"])
+def test_the_compiled_sample_is_the_numpy_formula_bit_for_bit(noise):
+    """Over flying, tumbling and resting states: the same numbers to the last bit, and the same draws taken from
+    the generator (the streams stay in step, so a seed flies the flight it flew before the kernel)."""
+    state = np.random.default_rng(11)
+    plant = Plant(P)
+    for k in range(300):
+        on_ground = k % 10 == 0
+        quat = state.normal(size=4) * (1.0 + 1e-9 * state.normal())  # not quite unit, as after an integrator step
+        plant.reset(pos=(*state.normal(size=2), 0.0 if on_ground else 1.0 + state.random()), vel=state.normal(size=3),
+                    quat=quat / np.linalg.norm(quat), body_rate=state.normal(size=3),
+                    rotor_speed=state.uniform(0.0, P.omega_max_rad_s, 4))
+        plant.x[6:10] *= 1.0 + 1e-12 * state.normal()
+        model = SensorModel(noise, np.random.default_rng(k))
+        reference = SensorModel(noise, np.random.default_rng(k))
+        got = model.sample(plant)
+        want = _numpy_sample(reference, plant, reference.rng)
+        for name, a, b in zip(("gyro", "accel", "pos", "vel", "quat", "body_rate"),
+                              (got.gyro, got.accel, got.pos, got.vel, got.quat, got.body_rate), want):
+            assert np.array_equal(a, b), (k, name, a - b)
+        assert model.rng.random() == reference.rng.random()
