@@ -17,9 +17,10 @@ Rows:
   50-waypoint random walk, with each planner at its fastest feasible plan (the searches
   included), best of three; then one ``sample(t)`` call on each planned trajectory, and
   the cost per time of a vectorized call with 10 000 times;
-* link codec: one tick's MAVLink traffic encoded and decoded in process (no sockets):
-  sitl to vehicle HIL_SENSOR + ODOMETRY (to ``SensorData``), vehicle to sitl
-  HIL_ACTUATOR_CONTROLS (to rotor commands);
+* link: one tick's MAVLink traffic encoded and decoded in process (no sockets), frame
+  conversions included: sitl to vehicle HIL_SENSOR + ODOMETRY (from and to ``SensorData``),
+  vehicle to sitl HIL_ACTUATOR_CONTROLS (from and to rotor commands), through the stack's
+  ``HilLink`` (the compiled codec) and, before it, through pymavlink's messages;
 * lockstep: ``spiral`` (successive, 250 Hz) flown through ``sitl serve`` and
   ``flightstack run`` as two processes on loopback, on one CPU: real-time factor, the wall
   time per tick above the in-process loop's (the link's overhead), the vehicle's median
@@ -229,8 +230,12 @@ def vehicle_compile_rows() -> dict[str, float]:
 
 
 def link_rows() -> dict[str, float]:
+    """One tick's HIL traffic both ways, in process: through the stack's link (``HilLink``: the compiled codec
+    for the four HIL messages) and, the before, through pymavlink's messages with the same conversions."""
     from flightstack.estimation.noise import SensorNoise
+    from flightstack.link import hil_codec
     from flightstack.link.hil import (
+        HilLink,
         actuator_message,
         new_link,
         odometry_covariances,
@@ -241,23 +246,36 @@ def link_rows() -> dict[str, float]:
     from flightstack.messages import SensorData
     from flightstack.model.attitude import quat_from_euler
 
-    sitl, vehicle = new_link(1, 200), new_link(1, 1)
+    hil_codec.warm()
     covariances = odometry_covariances(SensorNoise())
     sample = SensorData(123_456, np.array([0.01, -0.02, 0.3]), np.array([0.5, -0.4, 9.7]), np.array([1.0, 2.0, 3.0]),
                         np.array([1.0, -2.0, 0.5]), quat_from_euler(np.array([0.1, -0.2, 0.7])),
                         np.array([0.2, -0.1, 0.05]))
+    rotors = np.array([200.0, 210.0, 190.0, 205.0])
+    sitl, vehicle = new_link(1, 200), new_link(1, 1)
 
-    def down():
+    def down_pymavlink():
         hil, odo = sensor_messages(sample, covariances)
         a, b = vehicle.parse_buffer(hil.pack(sitl) + odo.pack(sitl))
         return sensor_data(a, b)
 
-    def up():
-        (msg,) = sitl.parse_buffer(actuator_message(np.full(4, 200.0), 296.2, 123_456, armed=True,
-                                                    lockstep=True).pack(vehicle))
+    def up_pymavlink():
+        (msg,) = sitl.parse_buffer(actuator_message(rotors, 296.2, 123_456, armed=True, lockstep=True).pack(vehicle))
         return rotor_command(msg, 296.2)
 
-    return {"link_down_us": _median_us(down, 2000), "link_up_us": _median_us(up, 2000)}
+    sitl_end, vehicle_end = HilLink(1, 200), HilLink(1, 1)
+
+    def down():
+        a, b = vehicle_end.parse(sitl_end.sensors(sample, covariances))
+        return sensor_data(a, b)
+
+    def up():
+        (msg,) = sitl_end.parse(vehicle_end.actuators(rotors, 296.2, 123_456, armed=True, lockstep=True))
+        return rotor_command(msg, 296.2)
+
+    return {"link_down_us": _median_us(down, 2000), "link_up_us": _median_us(up, 2000),
+            "link_down_pymavlink_us": _median_us(down_pymavlink, 2000),
+            "link_up_pymavlink_us": _median_us(up_pymavlink, 2000)}
 
 
 def udp_round_trip_us(cpus: tuple[int, int], n: int = 5000) -> float:
@@ -431,8 +449,10 @@ ROWS = [
     ("vehicle kernels, first call with numba's cache empty", "vehicle_kernels_cold_s", "s"),
     ("vehicle kernels, first call loaded from the cache", "vehicle_kernels_cached_s", "s"),
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
-    ("link codec, HIL_SENSOR + ODOMETRY out and decoded", "link_down_us", "us"),
-    ("link codec, HIL_ACTUATOR_CONTROLS back and decoded", "link_up_us", "us"),
+    ("link, HIL_SENSOR + ODOMETRY out and decoded, pymavlink", "link_down_pymavlink_us", "us"),
+    ("link, HIL_SENSOR + ODOMETRY out and decoded, compiled", "link_down_us", "us"),
+    ("link, HIL_ACTUATOR_CONTROLS back and decoded, pymavlink", "link_up_pymavlink_us", "us"),
+    ("link, HIL_ACTUATOR_CONTROLS back and decoded, compiled", "link_up_us", "us"),
     ("lockstep two processes, spiral 250 Hz: real-time factor", "lockstep_rtf", "x"),
     ("lockstep two processes: wall time per tick", "lockstep_tick_us", "us"),
     ("lockstep: wall time per tick above the in-process loop", "link_overhead_per_tick_us", "us"),

@@ -292,7 +292,7 @@ def _run(args: argparse.Namespace) -> int:
     from flightstack.mission.flight import FlightExecutive, single_leg_mission
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.process import pin_to_cpu, stop_on_signals, stop_with_supervisor
+    from flightstack.process import load_link_kernels, pin_to_cpu, stop_on_signals, stop_with_supervisor
     from flightstack.trajectory.planning import InfeasibleRequest, NoFeasiblePlan, plan
     from flightstack.vehicle import Vehicle
 
@@ -328,6 +328,7 @@ def _run(args: argparse.Namespace) -> int:
         host, port = args.sitl.rsplit(":", 1)
         rates = settings.rates(rate_hz)
         prepare_kernels("flightstack run")
+        load_link_kernels("flightstack run")
         controller = make_controller(controller_name, params, rate_hz)
         pipeline = ControlPipeline(controller, delay_compensation=delay_comp)
         end_s, mission = None, None

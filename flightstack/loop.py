@@ -52,7 +52,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flightstack.control.pipeline import StageTimes
 from flightstack.histogram import LogHistogram
 from flightstack.link.ground import GroundLink
-from flightstack.link.hil import actuator_message, battery_status, encode, gps_fix, new_link, sensor_data
+from flightstack.link.hil import HilLink, battery_status, gps_fix, sensor_data
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.messages import BatteryStatus, GpsFix, SensorData
 from flightstack.mission.commander import Mode
@@ -159,7 +159,7 @@ class VehicleLoop:
         if self.rates.base_rate_hz != rate:
             raise ValueError(
                 f"the rates table's base {self.rates.base_rate_hz:g} Hz is not the control rate {rate:g} Hz")
-        self.mav = new_link(1, 1)
+        self.link = HilLink(1, 1)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock = self.endpoint.sock
         self.omega_max = vehicle.pipeline.controller.params.omega_max_rad_s
@@ -181,7 +181,7 @@ class VehicleLoop:
     def _heartbeat(self, state: int) -> None:
         hb = mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, state, 3)
-        self.sock.sendto(encode(self.mav, hb), self.sitl)
+        self.sock.sendto(self.link.pack(hb), self.sitl)
 
     def _sensor_timeout_s(self) -> float:
         """How long the sensors may be silent: the failsafe's timeout once they have started, else the startup's."""
@@ -218,7 +218,7 @@ class VehicleLoop:
                 continue
             waited += min(time.monotonic() - t_wait, slice_s)
             t0 = time.perf_counter_ns()
-            for msg in self.mav.parse_buffer(data) or []:
+            for msg in self.link.parse(data):
                 sample = pending.take(msg)
                 if sample is not None:
                     decode_ns = time.perf_counter_ns() - t0
@@ -233,7 +233,7 @@ class VehicleLoop:
     def _newest_sample(self, pending: HilInbox):
         """Real time: everything that has arrived, without waiting; the newest complete sample or None."""
         newest, t0 = None, time.perf_counter_ns()
-        for msg in self.endpoint.waiting(self.mav):
+        for msg in self.endpoint.waiting(self.link.parse):
             sample = pending.take(msg)
             if sample is not None:
                 if newest is not None:
@@ -286,8 +286,8 @@ class VehicleLoop:
         while self.end_usec is None or t_usec < self.end_usec:
             m = next(samples)
             if m is None:
-                self.sock.sendto(encode(self.mav, actuator_message(np.zeros(4), self.omega_max, t_usec, armed=False,
-                                                                   lockstep=True)), self.sitl)
+                self.sock.sendto(self.link.actuators(np.zeros(4), self.omega_max, t_usec, armed=False, lockstep=True),
+                                 self.sitl)
                 status, reason = EXIT_SENSOR_LOSS, (
                     f"failsafe: no sensors for {self.sensor_timeout_s:g} s, motors stopped" if self._started else
                     f"no sensors from the simulator at {self.sitl[0]}:{self.sitl[1]} within "
@@ -306,8 +306,8 @@ class VehicleLoop:
             cg = time.perf_counter_ns()
             out = v.tick(m, estimate)
             c1 = time.perf_counter_ns()
-            msg = actuator_message(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed, lockstep=True)
-            self.sock.sendto(encode(self.mav, msg), self.sitl)
+            self.sock.sendto(self.link.actuators(out.rotor_speed, self.omega_max, m.time_usec, armed=out.armed,
+                                                 lockstep=True), self.sitl)
             c2 = time.perf_counter_ns()
             if self.ground is not None:
                 self.ground.after_tick(m, estimate, out, now_s)

@@ -69,3 +69,11 @@ def load_kernels(prog: str, what: str, cached: bool | None, warm_up: Callable[[]
               file=sys.stderr, flush=True)
     else:
         warm_up()
+
+
+def load_link_kernels(prog: str) -> None:
+    """``load_kernels`` for the compiled HIL codec (``link/hil_codec.py``): each end of the link runs it before it
+    opens its port."""
+    from flightstack.link import hil_codec
+
+    load_kernels(prog, "the HIL link's kernels", hil_codec.kernels_cached(), hil_codec.warm)

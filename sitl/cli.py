@@ -158,7 +158,7 @@ def _serve(args: argparse.Namespace) -> int:
     from flightstack.estimation.noise import SensorNoise
     from flightstack.mission.scenarios import flight_request
     from flightstack.mission.wpl import WaypointFileError
-    from flightstack.process import pin_to_cpu, stop_on_signals, stop_with_supervisor
+    from flightstack.process import load_link_kernels, pin_to_cpu, stop_on_signals, stop_with_supervisor
     from flightstack.trajectory.yaw import initial_yaw
     from sitl.impairment import LinkImpairment
     from sitl.processes import READY
@@ -181,6 +181,7 @@ def _serve(args: argparse.Namespace) -> int:
         if not (args.rate > 0 and args.timeout > 0 and args.mass_scale > 0 and args.inertia_scale > 0):
             raise ValueError("--rate, --timeout, --mass-scale and --inertia-scale must be positive")
         prepare_kernels("sitl serve")  # before the port opens: a vehicle waiting on it never sees a compile
+        load_link_kernels("sitl serve")
         world = World(params, start, yaw, mass_scale=args.mass_scale, inertia_scale=args.inertia_scale,
                       noise=SensorNoise() if args.noise == "on" else SensorNoise.off(), seed=args.seed,
                       airborne=args.airborne)

@@ -58,15 +58,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.histogram import LogHistogram
-from flightstack.link.hil import (
-    battery_message,
-    encode,
-    gps_message,
-    new_link,
-    odometry_covariances,
-    rotor_command,
-    sensor_messages,
-)
+from flightstack.link.hil import HilLink, battery_message, odometry_covariances, rotor_command
 from flightstack.link.udp import LoopbackEndpoint
 from flightstack.scheduler import DeadlineScheduler
 from sitl.battery import Battery
@@ -113,7 +105,7 @@ class SitlServer:
         self.rate_hz = rate_hz
         self.on_timeout = on_timeout
         self.duration_usec = None if duration_s is None else round(duration_s * 1e6)
-        self.mav = new_link(1, 200)
+        self.link = HilLink(1, 200)
         self.covariances = odometry_covariances(world.noise)
         self.endpoint = LoopbackEndpoint(port, log_path, LOG_COLUMNS)
         self.sock, self.port = self.endpoint.sock, self.endpoint.port
@@ -147,12 +139,12 @@ class SitlServer:
         t_usec = self.world.plant.time_usec
         if self.nav is not None:
             sample, fixes = self.nav.step(self.world.plant, sample)
-            extra += [gps_message(f) for f in fixes]
+            extra += [self.link.gps(f) for f in fixes]
         if self.battery is not None and t_usec >= self._battery_next_usec:
             self._battery_next_usec += self._battery_period_usec
             if self.nav is None or not self.nav.settings.failed("battery", t_usec):
-                extra.append(battery_message(self.battery.status()))
-        return sample, encode(self.mav, *extra, *sensor_messages(sample, self.covariances))
+                extra.append(self.link.pack(battery_message(self.battery.status())))
+        return sample, b"".join(extra) + self.link.sensors(sample, self.covariances)
 
     def _advance(self, answer: np.ndarray) -> None:
         """One period of the plant under the held command (then ``answer`` is held), and of the battery under the
@@ -179,7 +171,7 @@ class SitlServer:
             return []
         if self.vehicle is None:
             self.vehicle = addr
-        return self.mav.parse_buffer(data) or []
+        return self.link.parse(data)
 
     def _wait_for_vehicle(self) -> bool:
         deadline = time.monotonic() + self.connect_timeout_s
@@ -220,7 +212,7 @@ class SitlServer:
     def _deliver(self, data: bytes, arrival: float) -> None:
         """Real time: an answer datagram delivered at ``arrival`` (monotonic [s])."""
         self._unheard = 0
-        for msg in self.mav.parse_buffer(data) or []:
+        for msg in self.link.parse(data):
             kind = msg.get_type()
             if kind == "HEARTBEAT" and msg.system_status == mavlink.MAV_STATE_POWEROFF:
                 self._finished = True

@@ -207,6 +207,9 @@ def test_sitl_demo_flies_through_both_processes(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "sitl serve: compiling the plant's kernels, first run only" in proc.stderr
     assert "flightstack run: compiling the vehicle's kernels, first run only" in proc.stderr
+    # the link's kernels are the same file at both ends: whichever comes first compiles them, the other may load them
+    assert any(f"{program}: compiling the HIL link's kernels, first run only" in proc.stderr
+               for program in ("sitl serve", "flightstack run"))
     out = json.loads(proc.stdout)
     assert out["reason"] == "landed and disarmed" and out["rmse_m"] < 0.05 and out["ticks"] > 6000
     assert [e["event"].split(":")[0] for e in out["events"]][-1] == "touchdown"

@@ -46,6 +46,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.estimation.noise import SensorNoise
+from flightstack.link import hil_codec
+from flightstack.link.hil_codec import HilEncoder
 from flightstack.link.telemetry import UINT16_MAX, clip_int, course_over_ground
 from flightstack.messages import BaroSample, BatteryStatus, GpsFix, SensorData
 from flightstack.model.attitude import rotate_by_quat
@@ -86,8 +88,9 @@ def odometry_covariances(noise: SensorNoise) -> tuple[list[float], list[float]]:
     return pose, vel
 
 
-def sensor_messages(sample: SensorData, covariances: tuple[list[float], list[float]]) -> tuple:
-    """(HIL_SENSOR, ODOMETRY) carrying ``sample``, with ``odometry_covariances`` (the sensor-side encoder)."""
+def sensor_fields(sample: SensorData, covariances: tuple[list[float], list[float]]) -> tuple[tuple, tuple]:
+    """The arguments of HIL_SENSOR's and ODOMETRY's constructors (pymavlink's order) carrying ``sample``, with
+    ``odometry_covariances``: what both encoders (``sensor_messages``, ``HilLink.sensors``) send."""
     accel = flu_to_frd(np.asarray(sample.accel, float))
     gyro = flu_to_frd(np.asarray(sample.gyro, float))
     updated, mag, baro = HIL_SENSOR_UPDATED_FIELDS, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
@@ -97,17 +100,21 @@ def sensor_messages(sample: SensorData, covariances: tuple[list[float], list[flo
     if sample.baro is not None:
         updated |= HIL_SENSOR_BARO_FIELDS
         baro = (sample.baro.pressure_hpa, sample.baro.altitude_m, sample.baro.temperature_c)
-    hil = mavlink.MAVLink_hil_sensor_message(sample.time_usec, *accel, *gyro, *mag, baro[0], 0.0, baro[1], baro[2],
-                                             updated)
+    hil = (sample.time_usec, *accel, *gyro, *mag, baro[0], 0.0, baro[1], baro[2], updated)
     q_ned_frd = quat_enu_flu_to_ned_frd(np.asarray(sample.quat, float))
     v_frd = rotate_by_quat(q_ned_frd, enu_to_ned(np.asarray(sample.vel, float)), inverse=True)
     pos = enu_to_ned(np.asarray(sample.pos, float))
     rate = flu_to_frd(np.asarray(sample.body_rate, float))
     pose_cov, vel_cov = covariances
-    odo = mavlink.MAVLink_odometry_message(
-        sample.time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos, list(q_ned_frd), *v_frd,
-        *rate, pose_cov, vel_cov, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+    odo = (sample.time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, *pos, list(q_ned_frd), *v_frd,
+           *rate, pose_cov, vel_cov, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
     return hil, odo
+
+
+def sensor_messages(sample: SensorData, covariances: tuple[list[float], list[float]]) -> tuple:
+    """(HIL_SENSOR, ODOMETRY) carrying ``sample`` as pymavlink messages (``sensor_fields``)."""
+    hil, odo = sensor_fields(sample, covariances)
+    return mavlink.MAVLink_hil_sensor_message(*hil), mavlink.MAVLink_odometry_message(*odo)
 
 
 def sensor_data(hil, odometry) -> SensorData:
@@ -139,15 +146,19 @@ def sensor_data(hil, odometry) -> SensorData:
     )
 
 
-def gps_message(fix: GpsFix) -> mavlink.MAVLink_hil_gps_message:
-    """HIL_GPS carrying ``fix`` (the sensor-side encoder)."""
+def gps_fields(fix: GpsFix) -> tuple:
+    """The arguments of HIL_GPS's constructor (pymavlink's order) carrying ``fix``."""
     vn, ve, vd = enu_to_ned(np.asarray(fix.vel, float))
     speed, cog = course_over_ground(fix.vel)
-    return mavlink.MAVLink_hil_gps_message(
-        fix.time_usec, fix.fix_type, round(fix.lat_deg * 1e7), round(fix.lon_deg * 1e7), round(fix.alt_m * 1000.0),
-        clip_int(fix.hdop * 100.0, 0, UINT16_MAX - 1), clip_int(fix.vdop * 100.0, 0, UINT16_MAX - 1),
-        clip_int(speed * 100.0, 0, UINT16_MAX - 1), *(clip_int(v * 100.0, -32767, 32767) for v in (vn, ve, vd)), cog,
-        fix.satellites, 0, 0)
+    return (fix.time_usec, fix.fix_type, round(fix.lat_deg * 1e7), round(fix.lon_deg * 1e7), round(fix.alt_m * 1000.0),
+            clip_int(fix.hdop * 100.0, 0, UINT16_MAX - 1), clip_int(fix.vdop * 100.0, 0, UINT16_MAX - 1),
+            clip_int(speed * 100.0, 0, UINT16_MAX - 1), *(clip_int(v * 100.0, -32767, 32767) for v in (vn, ve, vd)),
+            cog, fix.satellites, 0, 0)
+
+
+def gps_message(fix: GpsFix) -> mavlink.MAVLink_hil_gps_message:
+    """HIL_GPS carrying ``fix`` as a pymavlink message (``gps_fields``)."""
+    return mavlink.MAVLink_hil_gps_message(*gps_fields(fix))
 
 
 def gps_fix(msg) -> GpsFix:
@@ -178,16 +189,23 @@ def battery_status(msg, time_usec: int) -> BatteryStatus:
                          len(cells))
 
 
-def actuator_message(rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
-                     lockstep: bool):
-    """HIL_ACTUATOR_CONTROLS with the rotor commands normalized by omega_max (the vehicle-side encoder)."""
+def actuator_fields(rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
+                    lockstep: bool) -> tuple:
+    """The arguments of HIL_ACTUATOR_CONTROLS's constructor (pymavlink's order): the rotor commands normalized by
+    omega_max. Raises ValueError unless there are 4 finite speeds."""
     w = np.asarray(rotor_speed_rad_s, float)
     if w.shape != (ROTORS,) or not np.all(np.isfinite(w)):
         raise ValueError(f"need {ROTORS} finite rotor speeds, got {rotor_speed_rad_s!r}")
-    controls = [float(np.clip(x / omega_max_rad_s, 0.0, 1.0)) for x in w] + [0.0] * 12
+    controls = [min(max(x / omega_max_rad_s, 0.0), 1.0) for x in w.tolist()] + [0.0] * 12  # np.clip's, -0.0 kept
     mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-    return mavlink.MAVLink_hil_actuator_controls_message(int(answers_usec), controls, mode,
-                                                        LOCKSTEP_FLAG if lockstep else 0)
+    return int(answers_usec), controls, mode, LOCKSTEP_FLAG if lockstep else 0
+
+
+def actuator_message(rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
+                     lockstep: bool):
+    """HIL_ACTUATOR_CONTROLS as a pymavlink message (``actuator_fields``)."""
+    return mavlink.MAVLink_hil_actuator_controls_message(
+        *actuator_fields(rotor_speed_rad_s, omega_max_rad_s, answers_usec, armed=armed, lockstep=lockstep))
 
 
 def rotor_command(msg, omega_max_rad_s: float) -> tuple[np.ndarray, bool]:
@@ -196,10 +214,10 @@ def rotor_command(msg, omega_max_rad_s: float) -> tuple[np.ndarray, bool]:
     Unarmed, or with a control outside [0, 1] or not finite, the command is all zeros (motors
     stopped) and ValueError names the bad field, so the caller can report it and hold safe."""
     armed = bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-    c = np.array(msg.controls[:ROTORS], dtype=float)
-    if not np.all(np.isfinite(c)) or np.any(c < 0.0) or np.any(c > 1.0):
-        raise ValueError(f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {c.tolist()} outside [0, 1]")
-    return (c * omega_max_rad_s if armed else np.zeros(ROTORS)), armed
+    c = [float(x) for x in msg.controls[:ROTORS]]
+    if not all(0.0 <= x <= 1.0 for x in c):  # NaN too
+        raise ValueError(f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {c} outside [0, 1]")
+    return (np.array(c) * omega_max_rad_s if armed else np.zeros(ROTORS)), armed
 
 
 def encode(mav: mavlink.MAVLink, *messages) -> bytes:
@@ -219,24 +237,74 @@ def new_link(system_id: int, component_id: int) -> mavlink.MAVLink:
     return mav
 
 
+class HilLink:
+    """One end of the HIL link: its frames out under one sequence count, and its datagrams in.
+
+    HIL_SENSOR, ODOMETRY, HIL_GPS and HIL_ACTUATOR_CONTROLS go through the compiled codec (``link/hil_codec.py``,
+    byte for byte pymavlink's), every other message through pymavlink (``mav``): ``pack`` takes pymavlink
+    messages, the other methods what the stack has. Decoded, the four come back as the codec's NamedTuples,
+    with the attribute names and ``get_type()`` of pymavlink's messages, so the decoders above take either.
+    ``seq`` (the codec's) counts every frame this end sends, through either codec."""
+
+    def __init__(self, system_id: int, component_id: int):
+        self.mav = new_link(system_id, component_id)
+        self.codec = HilEncoder(system_id, component_id)
+
+    def pack(self, *messages) -> bytes:
+        """pymavlink ``messages`` for one datagram (``encode``)."""
+        self.mav.seq = self.codec.seq
+        data = encode(self.mav, *messages)
+        self.codec.seq = self.mav.seq
+        return data
+
+    def sensors(self, sample: SensorData, covariances: tuple[list[float], list[float]]) -> bytes:
+        """HIL_SENSOR + ODOMETRY carrying ``sample`` (``sensor_fields``)."""
+        hil, odo = sensor_fields(sample, covariances)
+        return self.codec.hil_sensor(*hil) + self.codec.odometry(*odo)
+
+    def gps(self, fix: GpsFix) -> bytes:
+        """HIL_GPS carrying ``fix`` (``gps_fields``)."""
+        return self.codec.hil_gps(*gps_fields(fix))
+
+    def actuators(self, rotor_speed_rad_s: np.ndarray, omega_max_rad_s: float, answers_usec: int, *, armed: bool,
+                  lockstep: bool) -> bytes:
+        """HIL_ACTUATOR_CONTROLS (``actuator_fields``)."""
+        return self.codec.hil_actuator_controls(
+            *actuator_fields(rotor_speed_rad_s, omega_max_rad_s, answers_usec, armed=armed, lockstep=lockstep))
+
+    def parse(self, data: bytes) -> list:
+        """The messages of one datagram, in order: the four HIL messages decoded by the compiled codec, every other
+        frame by pymavlink, and so are the bytes between frames, which pymavlink reports as bad data
+        (``MAVLink_bad_data``) as it does a corrupted frame. A frame cut off by the end of the datagram is dropped
+        (pymavlink would wait for its rest in the next datagram)."""
+        out, done = [], 0
+        for msgid, start, end in hil_codec.scan(data):
+            decode = hil_codec.DECODERS.get(msgid)
+            if decode is not None and start == done:
+                out.append(decode(data, start))
+            else:
+                out.extend(self.mav.parse_buffer(data[done:end]) or [])
+            done = end
+        return out
+
+
 class WireCodec:
     """Both ends of the HIL link in one process: every sample and command through real MAVLink 2 bytes.
 
     The in-process loop uses it to see exactly what the two-process stack sees (float32 fields,
-    normalized rotor commands), so both give the same flight.
+    normalized rotor commands, the same codec), so both give the same flight.
     """
 
     def __init__(self, omega_max_rad_s: float, noise: SensorNoise):
         self.omega_max = omega_max_rad_s
         self.covariances = odometry_covariances(noise)
-        self.sitl, self.vehicle = new_link(1, 200), new_link(1, 1)
+        self.sitl, self.vehicle = HilLink(1, 200), HilLink(1, 1)
 
     def sensors(self, sample: SensorData) -> SensorData:
-        hil, odo = sensor_messages(sample, self.covariances)
-        a, b = self.vehicle.parse_buffer(hil.pack(self.sitl) + odo.pack(self.sitl))
+        a, b = self.vehicle.parse(self.sitl.sensors(sample, self.covariances))
         return sensor_data(a, b)
 
     def actuators(self, rotor_speed: np.ndarray, answers_usec: int) -> np.ndarray:
-        msg = actuator_message(rotor_speed, self.omega_max, answers_usec, armed=True, lockstep=True)
-        (back,) = self.sitl.parse_buffer(msg.pack(self.vehicle))
+        data = self.vehicle.actuators(rotor_speed, self.omega_max, answers_usec, armed=True, lockstep=True)
+        (back,) = self.sitl.parse(data)
         return rotor_command(back, self.omega_max)[0]

@@ -61,11 +61,12 @@ With ``NUMBA_DISABLE_JIT=1`` the same kernels run as plain Python on numpy array
 bytes (slowly). :func:`warm` compiles the kernels, or loads them from numba's cache, before a
 process's first deadline.
 
-Not in the loop yet: called once per message from Python it is 1.3 to 1.8 times as fast as
-pymavlink at encoding and 2.0 to 2.2 times at decoding (``python -m benchmarks.hil_codec``,
-docs/results.md), a few tens of microseconds of a tick that takes well over a millisecond, against
-8 s of compiling on a cold numba cache. It is the codec the compiled tick (issue 14) will call
-once per datagram, where the crossing into numba is paid once.
+In the loop: both ends of the HIL link (``link/hil.py``, ``HilLink``) send and read the four messages with
+this codec, and pymavlink only the rest (HEARTBEAT, BATTERY_STATUS). Called once per message from Python it
+is 1.3 to 1.8 times as fast as pymavlink at encoding and 2.0 to 2.3 times at decoding
+(``python -m benchmarks.hil_codec``, docs/results.md); compiling the kernels on a cold numba cache takes about
+5 s, loading them from the cache a fraction of a second (:func:`warm`, :func:`kernels_cached`: each process
+does it before it opens its port).
 """
 
 from __future__ import annotations
@@ -583,6 +584,20 @@ DECODERS = MappingProxyType({
     HIL_SENSOR_LAYOUT.msgid: decode_hil_sensor, ODOMETRY_LAYOUT.msgid: decode_odometry,
     HIL_GPS_LAYOUT.msgid: decode_hil_gps, HIL_ACTUATOR_CONTROLS_LAYOUT.msgid: decode_hil_actuator_controls})
 """message id -> decode function (data, start), for the ids :func:`scan` decodes here"""
+
+
+def kernels_cached() -> bool | None:
+    """Whether numba's on-disk cache holds this file's machine code for this source and CPU (then :func:`warm`
+    loads it in well under a second). One kernel stands for all (the cache of a source file is invalidated as a
+    whole); None when this numba cannot tell (the check reads the dispatcher's cache, not public API)."""
+    try:
+        from numba import typeof
+
+        encoder, lay = HilEncoder(0, 0), HIL_SENSOR_LAYOUT
+        args = (encoder._frame, lay.rows, encoder._slots, lay.payload_len, lay.msgid, lay.crc_extra, 0, 0, 0)
+        return _pack_frame._cache.load_overload(tuple(typeof(a) for a in args), _pack_frame.targetctx) is not None
+    except Exception:  # noqa: BLE001 - any change of numba's internals means "cannot tell"
+        return None
 
 
 def warm() -> float:

@@ -31,9 +31,10 @@ class LoopbackEndpoint:
         finally:
             self.sock.setblocking(True)
 
-    def waiting(self, mav) -> list:
-        """Every MAVLink message that has arrived, read without waiting, in order."""
-        return [msg for data in self.datagrams() for msg in (mav.parse_buffer(data) or [])]
+    def waiting(self, parse) -> list:
+        """Every MAVLink message that has arrived, read without waiting, in order; ``parse`` turns a datagram into
+        its messages (``HilLink.parse``)."""
+        return [msg for data in self.datagrams() for msg in parse(data)]
 
     def write_row(self, row: str) -> None:
         if self.log:

@@ -183,10 +183,10 @@ def rotate_by_quat(q, v, inverse: bool = False) -> np.ndarray:
     v' = v + 2 w (u x v) + 2 u x (u x v) with u = (x, y, z) (u negated for the inverse): the
     same as ``rotation_from_quat(q) @ v`` for a unit q, in scalar arithmetic (the per-tick
     message conversions use it)."""
-    w, x, y, z = (float(c) for c in q)
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
     if inverse:
         x, y, z = -x, -y, -z
-    vx, vy, vz = (float(c) for c in v)
+    vx, vy, vz = np.asarray(v, dtype=float).tolist()
     tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
     return np.array([vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz, vz + w * tz + x * ty - y * tx])
 

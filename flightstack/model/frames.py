@@ -25,15 +25,17 @@ T_FRD_FLU = np.diag([1.0, -1.0, -1.0])
 """v_frd = T_FRD_FLU @ v_flu (its own inverse)."""
 
 
-_SWAP_XY = [1, 0, 2]
+_SWAP_XY = np.array([1, 0, 2], dtype=np.intp)
 _FLIP_Z = np.array([1.0, 1.0, -1.0])
 _FLIP_YZ = np.array([1.0, -1.0, -1.0])
+for _constant in (_SWAP_XY, _FLIP_Z, _FLIP_YZ):
+    _constant.flags.writeable = False
 _HALF_SQRT2 = math.sqrt(0.5)
 
 
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
     """World vector ENU -> NED; works on (3,) or (N, 3)."""
-    return np.asarray(v, dtype=float)[..., _SWAP_XY] * _FLIP_Z
+    return np.asarray(v, dtype=float).take(_SWAP_XY, axis=-1) * _FLIP_Z
 
 
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
@@ -62,9 +64,11 @@ def quat_enu_flu_to_ned_frd(q_enu_flu: np.ndarray) -> np.ndarray:
     q_a (w, x, y, z) q_b = -s (w + z, x + y, x - y, w - z): a closed form of
     ``quat_from_rotation(rotation_enu_flu_to_ned_frd(rotation_from_quat(q)))`` (the
     tests check the two agree). The map is its own inverse."""
-    w, x, y, z = np.asarray(q_enu_flu, dtype=float) / np.linalg.norm(q_enu_flu)
-    q = np.array([w + z, x + y, x - y, w - z]) * _HALF_SQRT2
-    return -q if q[0] < 0 else q
+    w, x, y, z = np.asarray(q_enu_flu, dtype=float).tolist()  # scalar arithmetic: a tenth of numpy's time on 4
+    norm = math.sqrt(w * w + x * x + y * y + z * z)  # as np.linalg.norm sums them
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    sign = -_HALF_SQRT2 if w + z < 0 else _HALF_SQRT2
+    return np.array([(w + z) * sign, (x + y) * sign, (x - y) * sign, (w - z) * sign])
 
 
 quat_ned_frd_to_enu_flu = quat_enu_flu_to_ned_frd

@@ -10,12 +10,15 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from flightstack.estimation.noise import SensorNoise
+from flightstack.link import hil_codec
 from flightstack.link.hil import (
     HIL_SENSOR_UPDATED_FIELDS,
     LOCKSTEP_FLAG,
+    HilLink,
     actuator_message,
     battery_message,
     battery_status,
+    encode,
     gps_fix,
     gps_message,
     new_link,
@@ -144,3 +147,53 @@ def test_battery_status_carries_each_cell_and_clients_sum_them():
     assert (back.time_usec, back.cells, back.voltage_v, back.current_a) == (42, 3, 11.52, 4.37)
     with pytest.raises(ValueError, match="cells"):
         battery_message(dataclasses.replace(status, cells=0))
+
+
+def _stream(link: HilLink | None, mav=None) -> list[bytes]:
+    """The sitl's and the vehicle's datagrams of a few ticks, through ``link`` or, as pymavlink messages, ``mav``:
+    GPS fixes and a battery reading before samples (as the sitl sends them), a heartbeat, actuator answers."""
+    fix = GpsFix(1_234_567, 3, 47.3977421, 8.5455941, 498.25, np.array([3.0, 4.0, -0.5]), 0.8, 1.2, 12)
+    battery = battery_message(BatteryStatus(0, 11.52, 4.37, 123.4, 5555.0, 0.734, 3))
+    heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0,
+                                                  mavlink.MAV_STATE_STANDBY, 3)
+    s = dataclasses.replace(sample(), mag=np.array([0.2, -0.4, 0.05]), baro=BaroSample(955.25, 488.5, 11.75))
+    out = []
+    for k in range(300):  # past 255: the sequence number wraps
+        t = dataclasses.replace(s, time_usec=4000 * k, pos=s.pos + 0.01 * k)
+        rotors = np.array([100.0, 150.0, 200.0, 296.2 * 1.5 if k % 7 == 0 else 10.0 * k % 296.2])
+        if link is not None:
+            out.append(link.gps(fix) + link.pack(battery) + link.sensors(t, COV))
+            out.append(link.pack(heartbeat) + link.actuators(rotors, W_MAX, t.time_usec, armed=k % 2 == 0,
+                                                               lockstep=True))
+        else:
+            out.append(encode(mav, gps_message(fix), battery, *sensor_messages(t, COV)))
+            out.append(encode(mav, heartbeat, actuator_message(rotors, W_MAX, t.time_usec, armed=k % 2 == 0,
+                                                               lockstep=True)))
+    return out
+
+
+def test_hil_link_sends_pymavlinks_bytes_with_one_sequence_count():
+    """The compiled codec and pymavlink's messages interleaved on one link: the bytes of pymavlink alone."""
+    assert _stream(HilLink(1, 200)) == _stream(None, new_link(1, 200))
+
+
+def test_hil_link_parses_what_pymavlink_parses():
+    """Every datagram of the stream, parsed by HilLink and by pymavlink: the same messages with the same values;
+    a frame with a bad CRC is pymavlink's bad data, and what follows it still arrives."""
+    reference, link = new_link(1, 1), HilLink(1, 1)
+    datagrams = _stream(None, new_link(1, 200))
+    corrupted = bytearray(b"garbage" + datagrams[2])  # HIL_GPS, BATTERY_STATUS, HIL_SENSOR, ODOMETRY
+    (_, _, _), (_, _, _), (msgid, start, _), _ = hil_codec.scan(bytes(corrupted))
+    assert msgid == mavlink.MAVLINK_MSG_ID_HIL_SENSOR
+    corrupted[start + 20] ^= 0x55
+    for data in [*datagrams, bytes(corrupted)]:
+        ours, theirs = link.parse(data), reference.parse_buffer(data) or []
+        assert [m.get_type() for m in ours] == [m.get_type() for m in theirs]
+        for a, b in zip(ours, theirs, strict=True):
+            if b.get_type() == "BAD_DATA":
+                continue
+            for name in b.get_fieldnames():
+                va, vb = getattr(a, name), getattr(b, name)
+                assert (list(va) if isinstance(va, tuple) else va) == vb, (b.get_type(), name)
+    kinds = [m.get_type() for m in link.parse(bytes(corrupted))]
+    assert kinds[-3:] == ["BATTERY_STATUS", "BAD_DATA", "ODOMETRY"]

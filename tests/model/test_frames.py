@@ -96,3 +96,15 @@ def test_rolled_right_and_pitched_up():
     assert (R @ [1, 0, 0])[2] > 0
     roll, pitch_, yaw = mavlink_rpy_from_rotation(R)
     assert pitch_ == pytest.approx(0.2) and roll == pytest.approx(0.0, abs=1e-12) and yaw == pytest.approx(math.pi / 2)
+
+
+def test_the_scalar_quaternion_conversion_is_the_numpy_formula_bit_for_bit():
+    """quat_enu_flu_to_ned_frd runs in scalar arithmetic (it is on every tick of the HIL link); the vector form it
+    replaced, ``-s (w + z, x + y, x - y, w - z)`` of the normalized quaternion with numpy's norm, gives the same
+    bits, so flights through the link did not move."""
+    rng = np.random.default_rng(7)
+    for q in rng.standard_normal((2000, 4)) * 10.0 ** rng.integers(-3, 3, (2000, 1)):
+        w, x, y, z = q / np.linalg.norm(q)
+        expected = np.array([w + z, x + y, x - y, w - z]) * math.sqrt(0.5)
+        expected = -expected if expected[0] < 0 else expected
+        assert quat_enu_flu_to_ned_frd(q).tobytes() == expected.tobytes()
