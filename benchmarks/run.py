@@ -36,8 +36,9 @@ Rows:
   cost is shown per tick as its own row; and each stage of a tick alone (estimate,
   delay-compensation predictor, control law, per controller, and the mixer), compiled and then
   the same code interpreted (NUMBA_DISABLE_JIT=1, in a subprocess);
-* vehicle kernels: the first call of every controller's compiled kernels in a new process,
-  with numba's cache empty (the compile a new install pays once) and loaded from it;
+* kernels: the first call of every controller's compiled kernels, and of the HIL link's codec,
+  in a new process, with numba's cache empty (the compile a new install pays once) and
+  loaded from it;
 """
 
 from __future__ import annotations
@@ -213,19 +214,25 @@ def interpreted_stage_rows() -> dict[str, float]:
     return {key.replace("_us", "_interpreted_us"): value for key, value in rows.items()}
 
 
-def vehicle_compile_rows() -> dict[str, float]:
-    """The first-call cost of the vehicle's kernels (``control.registry.warm_up``, every controller) with numba's
-    cache empty (a new temporary ``NUMBA_CACHE_DIR``) and then loaded from it, each in a new process; the
-    imports and controller designs the two share are in both."""
-    code = ("import time; t = time.perf_counter(); from flightstack.control.registry import warm_up; warm_up(); "
-            "print(time.perf_counter() - t)")
+_WARM_UPS = {"vehicle": "from flightstack.control.registry import warm_up",
+             "link": "from flightstack.link.hil_codec import warm as warm_up"}
+"""what ``compile_rows`` times: the vehicle's kernels (every controller, its estimator and the mixer) and the HIL
+link's codec (both ends load it)"""
+
+
+def compile_rows() -> dict[str, float]:
+    """The first-call cost of each set of kernels in ``_WARM_UPS`` with numba's cache empty (a new temporary
+    ``NUMBA_CACHE_DIR``) and then loaded from it, each in a new process; the imports (and, for the vehicle, the
+    controller designs) the two share are in both."""
     rows = {}
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        for key in ("vehicle_kernels_cold_s", "vehicle_kernels_cached_s"):
-            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600,
-                                 check=True)
-            rows[key] = float(out.stdout.strip().splitlines()[-1])
+    for what, warm_up in _WARM_UPS.items():
+        code = f"import time; t = time.perf_counter(); {warm_up}; warm_up(); print(time.perf_counter() - t)"
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+            for key in (f"{what}_kernels_cold_s", f"{what}_kernels_cached_s"):
+                out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                     timeout=600, check=True)
+                rows[key] = float(out.stdout.strip().splitlines()[-1])
     return rows
 
 
@@ -448,6 +455,8 @@ ROWS = [
     ("  the same, interpreted: mixer", "stage_mixer_interpreted_us", "us"),
     ("vehicle kernels, first call with numba's cache empty", "vehicle_kernels_cold_s", "s"),
     ("vehicle kernels, first call loaded from the cache", "vehicle_kernels_cached_s", "s"),
+    ("HIL link codec kernels, first call with numba's cache empty", "link_kernels_cold_s", "s"),
+    ("HIL link codec kernels, first call loaded from the cache", "link_kernels_cached_s", "s"),
     ("reference table (sample + flatness, vectorized), per tick", "reference_table_per_tick_us", "us"),
     ("link, HIL_SENSOR + ODOMETRY out and decoded, pymavlink", "link_down_pymavlink_us", "us"),
     ("link, HIL_SENSOR + ODOMETRY out and decoded, compiled", "link_down_us", "us"),
@@ -475,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
                **control_rows(), **link_rows(), **lockstep_rows(), **uploaded_mission_rows()}
     results["plant_step_1ms_interpreted_us"] = interpreted_plant_us()
     results.update(interpreted_stage_rows())
-    results.update(vehicle_compile_rows())
+    results.update(compile_rows())
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
