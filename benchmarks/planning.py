@@ -147,7 +147,8 @@ def print_missions(rows: list[dict]) -> None:
 
 
 def knot_rate_jump(params: VehicleParams, cubic: bool) -> float:
-    """Largest change of the flatness body-rate reference across a knot (ERRATA 11: the cubic's jerk jumps)."""
+    """Largest change of the flatness body-rate reference across a knot (docs/errata.md item 11: the cubic's
+    jerk jumps)."""
     from flightstack.model.flatness import FlatnessMap
 
     traj = plan("spline", load_scenario("spiral")[1].positions, params, speed_m_s=4.0, cubic=cubic).trajectory

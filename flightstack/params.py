@@ -1,6 +1,6 @@
 """Vehicle constants: one place, with unit and source on every coefficient.
 
-The values are the thesis's (chapter 4; ``ERRATA.md``, "What the thesis reports").
+The values are the thesis's (chapter 4; docs/errata.md, "What the thesis reports").
 Limits that follow from them (maximum rotor speed, thrust per rotor, hover speed,
 thrust-to-weight) are *computed* here, never typed in, so that a changed constant
 changes every limit with it.

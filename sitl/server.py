@@ -1,6 +1,7 @@
 """``sitl serve``: the plant process behind MAVLink 2 on UDP, in lockstep with the vehicle.
 
-Protocol (DESIGN, "The sitl boundary"; messages in ``flightstack/link/hil.py``):
+Protocol (docs/architecture.md, "The two processes"; the messages and their frames in docs/frames.md, "The sitl
+boundary (MAVLink HIL)", and ``flightstack/link/hil.py``):
 
 1. The sitl binds ``127.0.0.1:port`` (4560) and waits (``connect_timeout_s``, 30 s) for the
    vehicle's HEARTBEAT, which tells it where to send.

@@ -9,7 +9,7 @@ from flightstack.params import ParamError, VehicleParams, load_vehicle_params, t
 
 def test_thesis_values_and_derived_limits():
     p = VehicleParams()
-    # ERRATA 5: omega_max = 296.2 rad/s, f_max = 2.614 N, 10.46 N in all, weight 4.591 N, hover 196.2 rad/s
+    # docs/errata.md item 5: omega_max = 296.2 rad/s, f_max = 2.614 N, 10.46 N in all, weight 4.591 N, hover 196.2 rad/s
     assert p.omega_max_rad_s == pytest.approx(296.2, abs=0.05)
     assert p.f_max_n == pytest.approx(2.614, abs=5e-4)
     assert 4 * p.f_max_n == pytest.approx(10.46, abs=5e-3)
@@ -20,6 +20,18 @@ def test_thesis_values_and_derived_limits():
     assert p.omega_max_rad_s == math.sqrt(p.motor_torque_max_nm / p.drag_coeff_nm_s2)
     assert 4 * p.thrust_coeff_n_s2 * p.omega_hover_rad_s**2 == pytest.approx(p.weight_n, rel=1e-12)
     assert p.thrust_coeff_n_s2 * p.omega_max_rad_s**2 == pytest.approx(p.f_max_n, rel=1e-12)
+
+
+def test_the_rotor_alone_answers_in_about_0_3_ms_near_hover():
+    """docs/errata.md item 6: eq. 1.11 linearized at hover, J_act dw' = -2 b w_h dw, gives the time constant
+    J_act / (2 b w_h) with w_h = sqrt(m g / (4 k)): 0.28 ms with the thesis's values, the ESC's gain only
+    shortening it; the plant has to resolve that (tests/sitl/test_physics.py, tests/sitl/test_plant.py)."""
+    m, g, k, b, j_act = 0.468, 9.81, 2.98e-5, 1.14e-6, 1.25e-7  # thesis chapter 4
+    w_h = math.sqrt(m * g / (4 * k))
+    tau = j_act / (2 * b * w_h)
+    assert tau == pytest.approx(0.28e-3, abs=0.005e-3)
+    assert VehicleParams(esc_gain_1_s=0.0).rotor_time_constant_hover_s == pytest.approx(tau, rel=1e-9)
+    assert VehicleParams().rotor_time_constant_hover_s < tau
 
 
 def test_derived_limits_follow_the_constants():

@@ -1,7 +1,7 @@
 """Exact feedback linearization with dynamic extension and LQR (thesis 2.3), in discrete time.
 
 **Plant as the controller sees it** (eqs. 1.1, 1.2, corrected: W(theta, psi) and the
-gyroscopic term, ERRATA 2-3): xi_ddot = (F/m) R(eta) e_z - g e_z, and eta_ddot is
+gyroscopic term, docs/errata.md items 2-3): xi_ddot = (F/m) R(eta) e_z - g e_z, and eta_ddot is
 taken as an input, mapped to the torque by the exact inverse dynamics
 tau = J (W eta_ddot + W_dot eta_dot) + Omega x J Omega (``torque_from_euler``, 2.65).
 
@@ -26,7 +26,7 @@ loop rate (``dlqr_zoh``, weights ``q`` (14,) on e in that order and ``r`` (4,) o
     u_new = G(x)^-1 (v - F(x))
 
 xi'' and xi''' of the vehicle in e are the model's, from the measured attitude and
-Euler rates and the controller's own F and F_dot (ERRATA 10), never from differencing
+Euler rates and the controller's own F and F_dot (docs/errata.md item 10), never from differencing
 measurements. psi errors are wrapped to (-pi, pi].
 
 **Integration of F, F_dot.** Over one period dt with u_f held they are advanced
@@ -45,7 +45,7 @@ so the controller does not rely on it. The F state is the thrust *command*; the 
 thrust effect on the vehicle is not measured, so a mass error is not seen by e_xi''
 (see ``FeedbackLinearization`` on the steady offset this leaves).
 
-**Singularity (ERRATA 10).** det G = F^2 cos(theta) / m^3: G is singular at F = 0.
+**Singularity (docs/errata.md item 10).** det G = F^2 cos(theta) / m^3: G is singular at F = 0.
 Fallback: the F used *inside* G^-1 is max(F, f_min), f_min > 0; near F = 0 this lowers
 the attitude gain instead of dividing by zero: |phi''| and |theta''| stay below
 m |v - F(x)| / (f_min cos^2 theta), and the translation gets F / f_min of the requested
@@ -61,7 +61,7 @@ predictor's velocity is off by (F/m - F/m_true) dt, which adds to the steady off
 
 **Reset.** F = m g (hover), F_dot = 0.
 
-**Option beyond ERRATA 10: online mass from the accelerometer** (``mass_tau_s``, off by
+**Option beyond docs/errata.md item 10: online mass from the accelerometer** (``mass_tau_s``, off by
 default). The estimator stage (``estimation/direct.py``) estimates 1 / m from the IMU's
 specific force along body z per newton of the thrust the actuators held at the sample,
 low-passed with time constant ``mass_tau_s``; the estimate's ``mass_kg`` replaces the
@@ -124,7 +124,7 @@ class FeedbackLinearization(Controller):
     ``DEFAULT_R``). ``f_min`` [N] > 0: the least thrust used inside G^-1 (singularity
     guard); default 10 % of the weight. ``mass_tau_s`` [s] > 0 switches the online mass
     estimate from the accelerometer on, with that filter time constant (module
-    docstring); None (default): off, the model's mass throughout (ERRATA 10).
+    docstring); None (default): off, the model's mass throughout (docs/errata.md item 10).
 
     With the default, a mass error (plant heavier than the model) is not seen by the
     model's e_xi'', so at rest the loop settles where K's position and acceleration

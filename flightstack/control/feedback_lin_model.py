@@ -5,7 +5,7 @@ extension: F and F_dot are integrator states of the controller), new input
 u_new = (u_f, eta_ddot) with u_f = F_ddot, outputs y = (xi, psi).
 
 **Thrust direction.** The body z axis in the world, the third column of
-R = Rx(phi) Ry(theta) Rz(psi) (eq. 1.5, ERRATA 1), does not depend on psi::
+R = Rx(phi) Ry(theta) Rz(psi) (eq. 1.5, docs/errata.md item 1), does not depend on psi::
 
     b(phi, theta) = [sin th, -sin ph cos th, cos ph cos th]
 
@@ -43,7 +43,7 @@ G^-1 is closed form: for d = (v_xi - F_xi(x)),
 
     u_f = m b . d,   ph'' = m b_ph . d / (F cos^2 th),   th'' = m b_th . d / F,   psi'' = v_psi
 
-and det G = F^2 cos(th) / m^3: G is singular at F = 0 (at any attitude, ERRATA 10) and
+and det G = F^2 cos(th) / m^3: G is singular at F = 0 (at any attitude, docs/errata.md item 10) and
 at cos th = 0 (where the Euler angles themselves are). The thesis's statement that the
 singularity needs phi, theta and F zero together does not survive the derivation;
 ``tests/control/test_feedback_lin.py`` checks det G and the inverse.

@@ -1,7 +1,7 @@
 """Jacobian linearization at hover with LQG, tracking by the thesis's scheme (thesis 2.2), in discrete time.
 
 **Linearization (2.19-2.28).** The 12-state x = (xi, xi_dot, eta, eta_dot) with
-u = (F, tau) moves by the model's right-hand side (2.26 with ERRATA 4, exact rotational
+u = (F, tau) moves by the model's right-hand side (2.26 with docs/errata.md item 4, exact rotational
 dynamics: ``base.model_accelerations``)::
 
     xi_ddot  = (F / m) [sin th, -sin ph cos th, cos ph cos th] - g e_z
@@ -35,11 +35,11 @@ with delta~x the filter's state (2.42). The thesis prints T with -k I; that cont
 its own v_ref (xi_dot - v_ref = (xi_dot - xi_d_dot) + k (xi - xi_d)) and would feed the
 position error back with the wrong sign, so the T here follows v_ref (a test shows both).
 The reference (eta_ref, eta_ref_dot, F_ref, tau_ref) is the flatness map's (3.10 with
-ERRATA 7, exact tau_ref): it is the operating-point feedforward of (2.41), what lets the
+docs/errata.md item 7, exact tau_ref): it is the operating-point feedforward of (2.41), what lets the
 hover-designed gain track at speed. Since the position enters only through v_ref, the
 real closed loop is the 12-state A~_d - B~_d K T; the constructor checks that it is stable
 too (too large a k breaks it, as the thesis warns). There is no integral action: a
-model error in mass leaves an altitude offset e_z = -dF / (K_F,vz k) (thesis 4.1.3, ERRATA 9).
+model error in mass leaves an altitude offset e_z = -dF / (K_F,vz k) (thesis 4.1.3, docs/errata.md item 9).
 
 **Yaw.** (2.28) is the linearization at psi = 0. At a hover with yaw psi_0 only B changes:
 its torque block is W(0, psi_0)^-1 J^-1 = J^-1 N(psi_0) with N = J W(0, psi_0)^-1 J^-1
@@ -98,7 +98,7 @@ C9 = np.hstack([np.eye(6), np.zeros((6, 3))])
 
 
 def rhs(params: VehicleParams, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """F(x, u) of (2.19) for the 12-state, from the model (2.26 with ERRATA 4, exact rotation)."""
+    """F(x, u) of (2.19) for the 12-state, from the model (2.26 with docs/errata.md item 4, exact rotation)."""
     state = State(0, x[POS], x[VEL], x[ATT], x[RATE], np.zeros(3))
     acc, eta_acc = model_accelerations(params, state, (float(u[0]), u[1:]))
     return np.concatenate([x[VEL], acc, x[RATE], eta_acc])

@@ -3,7 +3,7 @@
 **Outer loop (2.1-2.13).** With the auxiliary input r = xi_ddot, the translation is three
 double integrators; on the error e = (e_x, e_x', e_y, e_y', e_z, e_z') (2.8-2.10) the gain
 K comes from ``dlqr`` on the ZOH-discretized model at the loop rate, and
-r = xi_ddot_d - K e (2.13). Then (2.5, 2.7 with ERRATA 7, 2.2)::
+r = xi_ddot_d - K e (2.13). Then (2.5, 2.7 with docs/errata.md item 7, 2.2)::
 
     phi_d = atan2(-r_y, r_z + g),  theta_d = atan2(r_x, sqrt(r_y^2 + (r_z + g)^2)),  F = m |r + g e_z|
 
@@ -11,7 +11,7 @@ r = xi_ddot_d - K e (2.13). Then (2.5, 2.7 with ERRATA 7, 2.2)::
 beyond), psi_d from the reference.
 
 **Inner loop (2.14-2.17).** eta_ddot = tau_tilde by the exact inverse (2.14, corrected):
-tau = J (W tau_tilde + W_dot eta_dot) + Omega x J Omega (ERRATA 2-3). On the angle error
+tau = J (W tau_tilde + W_dot eta_dot) + Omega x J Omega (docs/errata.md items 2-3). On the angle error
 e_eta = (e_phi, e_phi', e_theta, e_theta', e_psi, e_psi') the auxiliary input is
 tau_tilde = eta_ddot_d - K_eta e_eta (2.17). eta_d is the outer loop's command; its
 derivatives are the flatness reference's (the feedforward of the trajectory; the outer

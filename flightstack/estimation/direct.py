@@ -1,7 +1,7 @@
 """The estimate straight from a motion-capture-class measurement (pose and twist).
 
 Position and velocity as measured; the Euler angles from the measured quaternion; the
-Euler rates from the measured body rate through W^-1 (ERRATA 2). No filtering: the
+Euler rates from the measured body rate through W^-1 (docs/errata.md item 2). No filtering: the
 controllers that take it (successive, feedback_lin, geometric) assume full state
 measurement, as the thesis does; ``lqg`` has its Kalman filter (``hover_kalman.py``).
 

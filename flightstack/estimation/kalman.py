@@ -7,7 +7,7 @@
     delta_u~ = (F - F_ref, tau - tau_ref)
 
 and it moves with the hover Jacobians augmented by the position integrators,
-A~ = [[0, I, 0, 0], [0, A_9]] and B~ = [[0], [B_9]] (2.28 with ERRATA 4 and an extra
+A~ = [[0, I, 0, 0], [0, A_9]] and B~ = [[0], [B_9]] (2.28 with docs/errata.md item 4 and an extra
 line of integrators / zeros, 2.42). ZOH at the loop period gives A_d, B_d. The
 reference itself moves along its own (flat, nonlinear) trajectory; only the deviation
 is propagated by the linear model. Per time update, with the reference point r_j at the

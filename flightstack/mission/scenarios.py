@@ -12,7 +12,7 @@ the first and last segments with not-a-knot end conditions). Default planner ``s
 40 s with peak speeds of 8.29 and 5.18 m/s, but does not list its waypoints. These were
 chosen here so that the piecewise-linear planner reproduces all four reported figures.
 With segment times t_i ~ sqrt(s_i) (eq. 3.17) the fastest segment is the longest, and its
-peak speed is (21/8) sqrt(s_max) sum_i sqrt(s_i) / T (ERRATA 14), so the thesis's figures
+peak speed is (21/8) sqrt(s_max) sum_i sqrt(s_i) / T (docs/errata.md item 14), so the thesis's figures
 fix sqrt(s_max) sum_i sqrt(s_i) = 8.29 * 25 * 8 / 21 = 78.95 m besides sum_i s_i = 63.41 m:
 the segments must be of quite unequal length (equal ones give only 63.41 m). Six segments
 of about 18, 3, 14, 4, 16 and 8.5 m in directions turning by 40 to 123 degrees, climbing

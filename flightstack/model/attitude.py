@@ -10,7 +10,7 @@ Rate map: the body angular velocity is ``Omega = W(theta, psi) @ eta_dot`` with:
          [-sin psi cos th,  cos psi, 0],
          [ sin th,          0,       1]]
 
-(ERRATA 2: the thesis's eq. 1.4 is the map of the Z-Y-X sequence.) Derivation: for
+(docs/errata.md item 2: the thesis's eq. 1.4 is the map of the Z-Y-X sequence.) Derivation: for
 R = Rx Ry Rz, R^T dR/dt = Rz^T Ry^T [phi_dot e_x]x Ry Rz + Rz^T [th_dot e_y]x Rz +
 [psi_dot e_z]x, hence Omega = Rz^T Ry^T e_x phi_dot + Rz^T e_y th_dot + e_z psi_dot.
 W is singular where cos(theta) = 0.
@@ -78,7 +78,7 @@ def _matrices(shape: tuple[int, ...], entries: dict[tuple[int, int], object]) ->
 
 
 def euler_rate_matrix(theta, psi) -> np.ndarray:
-    """W(theta, psi): Omega_body = W @ eta_dot (ERRATA 2). Arrays give stacked (..., 3, 3)."""
+    """W(theta, psi): Omega_body = W @ eta_dot (docs/errata.md item 2). Arrays give stacked (..., 3, 3)."""
     ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
     return _matrices(np.shape(ct), {(0, 0): cp * ct, (0, 1): sp, (1, 0): -sp * ct, (1, 1): cp, (2, 0): st, (2, 2): 1.0})
 
@@ -99,7 +99,7 @@ def euler_rate_matrix_dot(theta, psi, theta_dot, psi_dot) -> np.ndarray:
 
 
 def thesis_rate_matrix(phi, theta) -> np.ndarray:
-    """W_n of eq. 1.4 as printed: the Z-Y-X rate map, wrong for R = Rx Ry Rz (ERRATA 2).
+    """W_n of eq. 1.4 as printed: the Z-Y-X rate map, wrong for R = Rx Ry Rz (docs/errata.md item 2).
 
     Kept only to reproduce the thesis and to show, in tests, what the error costs.
     """

@@ -1,4 +1,4 @@
-"""Rotational dynamics in the thesis's Euler angles, exact (ERRATA 3).
+"""Rotational dynamics in the thesis's Euler angles, exact (docs/errata.md item 3).
 
 With Omega = W(theta, psi) eta_dot, Euler's equation J Omega_dot + Omega x (J Omega) = tau
 gives the exact form of eq. 1.2::
@@ -62,7 +62,7 @@ def torque_from_euler(
 def torque_thesis_form(
     inertia: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray, euler_acc: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. 1.2 as printed: (tau, W_n eta_dot, W_n eta_ddot + W_n_dot eta_dot), ERRATA 2-3 uncorrected."""
+    """Eq. 1.2 as printed: (tau, W_n eta_dot, W_n eta_ddot + W_n_dot eta_dot), docs/errata.md items 2-3 uncorrected."""
     phi, theta = euler[..., 0], euler[..., 1]
     Wn = thesis_rate_matrix(phi, theta)
     Wn_dot = thesis_rate_matrix_dot(phi, theta, euler_rate[..., 0], euler_rate[..., 1])

@@ -1,6 +1,6 @@
 """Differential flatness: from a flat sample to attitude, thrust, torque and rotor speeds.
 
-Corrected eq. 3.10 (ERRATA 7), derived from eq. 1.5. With the thrust acceleration
+Corrected eq. 3.10 (docs/errata.md item 7), derived from eq. 1.5. With the thrust acceleration
 a = acc + g e_z (world ENU) the body z axis is a / |a| = [sin th, -sin ph cos th,
 cos ph cos th], so, for theta in [-pi/2, pi/2]::
 

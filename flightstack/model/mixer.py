@@ -10,7 +10,7 @@ rotors 1, 2 give a yaw reaction torque -b w^2, rotors 3, 4 give +b w^2::
          [ 0,    0,   -l k,  l k],
          [-b,   -b,    b,    b  ]]
 
-A rotor spins one way only, so each w_i^2 lies in [0, w_max^2] (ERRATA 5).
+A rotor spins one way only, so each w_i^2 lies in [0, w_max^2] (docs/errata.md item 5).
 
 Saturation priority (``Mixer.allocate``), highest first:
 

@@ -2,7 +2,7 @@
 
 Straight segments between waypoints, a stop at each one. On a segment of length s_i
 and duration t_i the speed rises over t_a = t_i / 2 and falls mirrored. With
-t_h = t_a / 2 and u = tau / t_h, the accelerating half is (ERRATA 12)::
+t_h = t_a / 2 and u = tau / t_h, the accelerating half is (docs/errata.md item 12)::
 
     v(tau) = A tau^6 + B tau^5 + C tau^4,
     A = a_max / (10 t_h^5),  B = -14 a_max / (25 t_h^4),  C = 4 a_max / (5 t_h^3)
@@ -15,7 +15,7 @@ t_i = (5/8) sqrt(21 s_i / a_max), and the total time T gives eq. 3.19,
 a_max = (525/64) (sum sqrt(s_i))^2 / T^2. The mirrored half makes the position C4 at
 the segment midpoint, and the stops make it C4 at the waypoints (all derivatives up to
 snap vanish there). The acceleration peaks at 512/405 a_max at t = 2 t_a / 3 and the
-speed at 21/8 of the segment's mean (ERRATA 13-14).
+speed at 21/8 of the segment's mean (docs/errata.md items 13-14).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ Four planners share one feasibility checker (``feasibility.py``):
   ramp-cruise-ramp speed profile. Without a request it finds the highest cruise speed
   v_max for which the path flown at constant speed is feasible and a ramp into and out
   of it fits the path, then the shortest feasible ramp time t_s (both by bisection,
-  ERRATA 15); that is the thesis's algorithm. A fixed ``speed_m_s`` is flown as asked
+  docs/errata.md item 15); that is the thesis's algorithm. A fixed ``speed_m_s`` is flown as asked
   with the shortest ramp that keeps within the limits (or, when the cruise itself breaks
   them, that asks no more than the cruise does) and gets a verdict: the thesis flies its
   spiral at 4 and 6 m/s. A fixed ``time_s`` stretches the fastest plan in time (cruise
@@ -62,8 +62,8 @@ RAMP_SAMPLES = 201
 SEARCH_RESERVE = 1e-3
 """the spline searches stop this fraction short of the limits: their constant-speed check
 times a waypoint yaw profile differently from the final plan's"""
-CUBIC_NOTE = ("the thesis's cubic is only C2 (ERRATA 11): its jerk jumps at every waypoint, so the reference "
-              "body rate jumps and torque and rotor speeds are impulses there, which no sampled check sees")
+CUBIC_NOTE = ("the thesis's cubic is only C2 (docs/errata.md item 11): its jerk jumps at every waypoint, so the "
+              "reference body rate jumps and torque and rotor speeds are impulses there, which no sampled check sees")
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ rho_i = sum_{j<i} |xi_{j+1} - xi_j|. Two kinds:
 * ``degree=5`` (default): quintic, C4 at every knot, with the quintic's natural end
   conditions sp''' = sp'''' = 0, so the flown trajectory is C4 everywhere;
 * ``degree=3``: the thesis's natural cubic (eqs. 3.1-3.4), only C2: jerk jumps at the
-  knots and snap is impulsive (ERRATA 11). For reproduction.
+  knots and snap is impulsive (docs/errata.md item 11). For reproduction.
 
 Through two waypoints either is their straight line.
 

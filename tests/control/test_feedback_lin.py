@@ -110,7 +110,7 @@ def test_G_inverse_closed_form_and_determinant_away_from_zero_thrust():
 
 def test_G_is_singular_at_zero_thrust_at_any_attitude():
     # the thesis says the singularity needs phi, theta and F zero together; the derivation
-    # (and ERRATA 10) say F = 0 alone suffices
+    # (and docs/errata.md item 10) say F = 0 alone suffices
     for phi, theta in ((0.0, 0.0), (0.3, -0.4), (-0.7, 0.6)):
         G = decoupling_matrix(M, thrust_direction(phi, theta), 0.0)
         assert np.linalg.matrix_rank(G) == 2
@@ -288,7 +288,7 @@ def test_closed_loop_tracks_within_five_centimetres_with_default_noise(flights, 
 
 
 def test_heavier_vehicle_settles_at_the_predicted_offset_with_the_model_mass(flights):
-    # ERRATA 10's model-based xi'' cannot see a mass error: the vehicle does NOT hold the end
+    # docs/errata.md item 10's model-based xi'' cannot see a mass error: the vehicle does NOT hold the end
     # point; it settles where K's position and acceleration terms cancel (steady_offset)
     r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
                         noise=SensorNoise.off())

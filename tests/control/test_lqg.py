@@ -38,13 +38,13 @@ def analytic_jacobians(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     A[4, 6] = -g  # d(-F cos th sin ph / m) / d phi
     A[6:9, 9:12] = np.eye(3)
     B = np.zeros((12, 4))
-    B[5, 0] = 1.0 / m  # d(F cos ph cos th / m - g) / dF  (ERRATA 4: "- g", not "- m g")
+    B[5, 0] = 1.0 / m  # d(F cos ph cos th / m - g) / dF  (docs/errata.md item 4: "- g", not "- m g")
     B[9, 1], B[10, 2], B[11, 3] = 1.0 / p.inertia_xx_kg_m2, 1.0 / p.inertia_yy_kg_m2, 1.0 / p.inertia_zz_kg_m2
     return A, B
 
 
 def translational_226(p: VehicleParams, x, F, printed: bool) -> np.ndarray:
-    """Rows 1-3 of (2.26): as printed (- m g) or corrected by ERRATA 4 (- g)."""
+    """Rows 1-3 of (2.26): as printed (- m g) or corrected by docs/errata.md item 4 (- g)."""
     phi, theta = x[6], x[7]
     last = p.mass_kg * p.gravity_m_s2 if printed else p.gravity_m_s2
     return np.array([F * math.sin(theta) / p.mass_kg, -F * math.cos(theta) * math.sin(phi) / p.mass_kg,
@@ -55,7 +55,7 @@ def test_numerical_jacobians_equal_the_analytic_228_with_errata_4():
     A, B = hover_jacobians(P)
     A_ref, B_ref = analytic_jacobians(P)
     assert np.allclose(A, A_ref, atol=1e-6) and np.allclose(B, B_ref, rtol=1e-7, atol=1e-9)
-    # the trim (2.27) is an equilibrium of the model and of (2.26) with ERRATA 4, not of (2.26) as printed
+    # the trim (2.27) is an equilibrium of the model and of (2.26) with docs/errata.md item 4, not of (2.26) as printed
     x0, u0 = np.zeros(12), np.array([P.weight_n, 0.0, 0.0, 0.0])
     assert np.allclose(rhs(P, x0, u0), 0.0, atol=1e-12)
     assert np.allclose(translational_226(P, x0, P.weight_n, printed=False), 0.0, atol=1e-12)
@@ -325,7 +325,7 @@ def test_tracks_within_the_acceptance_with_default_noise(flights, name):
 
 
 def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(flights):
-    """Thesis 4.1.3-4.1.4 and ERRATA 9: no integral action; the missing thrust dF = 0.5 m g needs a
+    """Thesis 4.1.3-4.1.4 and docs/errata.md item 9: no integral action; the missing thrust dF = 0.5 m g needs a
     position error, e_z = -dF / (K_F,vz k) with the regulator's vertical-velocity gain."""
     r = run_closed_loop("lqg", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5)
     s = r.summary()

@@ -57,7 +57,7 @@ def test_delay_compensation_lowers_the_error_at_6_m_s(flights):
 
 
 def test_with_50_percent_more_mass_and_inertia_it_completes_with_an_altitude_offset(flights):
-    """Thesis 4.1.3 and ERRATA 9: no integral action, so the extra weight leaves z low at the end."""
+    """Thesis 4.1.3 and docs/errata.md item 9: no integral action, so the extra weight leaves z low at the end."""
     r = run_closed_loop("successive", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
                         noise=SensorNoise.off())
     s = r.summary()

@@ -65,7 +65,7 @@ def test_thrust_and_attitude_reproduce_the_acceleration(t):
 
 @pytest.mark.parametrize("t", TIMES[::3])
 def test_corrected_eq_3_10_closed_form(t):
-    """ERRATA 7: theta = atan(x_dd cos(phi) / (z_dd + g)) with the sign the thesis lost."""
+    """docs/errata.md item 7: theta = atan(x_dd cos(phi) / (z_dd + g)) with the sign the thesis lost."""
     r = ref(t)
     xdd, ydd, zdd = r.sample.acc
     g = P.gravity_m_s2

@@ -72,7 +72,7 @@ def test_open_loop_flatness_feed_stays_on_a_30_degree_trajectory():
 
 
 def test_open_loop_with_the_thesis_rate_map_leaves_the_trajectory():
-    """ERRATA 2-3 shown in flight: torques from eq. 1.4's W_n (and no gyroscopic term) miss."""
+    """docs/errata.md items 2-3 shown in flight: torques from eq. 1.4's W_n (and no gyroscopic term) miss."""
     right = fly_open_loop(P, Sinusoid(), 3.0).summary()["max_error_m"]
     wrong = fly_open_loop(P, Sinusoid(), 3.0, flatness=FlatnessMap(P, torque_model="thesis")).summary()["max_error_m"]
     assert right < 0.01 < wrong

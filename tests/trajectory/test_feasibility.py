@@ -29,7 +29,7 @@ def test_a_fast_level_flight_breaks_the_tilt_limit_where_it_accelerates_hardest(
     traj = PiecewiseLinear(LINE, 3.0)
     report = CHECK.check(traj)
     assert not report.feasible and report.worst.kind == "tilt"
-    # level straight line: tilt = atan(|a| / g), largest at 2 t_a / 3 or its mirror (ERRATA 13)
+    # level straight line: tilt = atan(|a| / g), largest at 2 t_a / 3 or its mirror (docs/errata.md item 13)
     peak_acc = 512 / 405 * traj.a_max
     assert report.peak_tilt_deg == pytest.approx(math.degrees(math.atan(peak_acc / P.gravity_m_s2)), rel=1e-3)
     t_a = traj.duration / 2

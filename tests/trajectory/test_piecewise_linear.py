@@ -30,15 +30,32 @@ def test_peak_acceleration_and_speed_ratios_from_samples():
     t = np.linspace(0, TRAJ.duration, 200_001)
     samples = TRAJ.sample(t)
     acc = np.linalg.norm(samples.acc, axis=1)
-    assert acc.max() == pytest.approx(512 / 405 * TRAJ.a_max, rel=1e-6)  # ERRATA 13
+    assert acc.max() == pytest.approx(512 / 405 * TRAJ.a_max, rel=1e-6)  # docs/errata.md item 13
     speed = np.linalg.norm(samples.vel, axis=1)
     for i, (t0, t1) in enumerate(zip(TRAJ.starts[:-1], TRAJ.starts[1:])):
         on = (t >= t0) & (t <= t1)
         mean = TRAJ.lengths[i] / TRAJ.segment_times[i]
-        assert speed[on].max() == pytest.approx(21 / 8 * mean, rel=1e-6)  # ERRATA 14
+        assert speed[on].max() == pytest.approx(21 / 8 * mean, rel=1e-6)  # docs/errata.md item 14
         # peak acceleration at 2 t_a / 3 into the segment
         t_peak = t[on][np.argmax(acc[on] * (t[on] < t0 + TRAJ.segment_times[i] / 2))]
         assert t_peak - t0 == pytest.approx(2 / 3 * TRAJ.segment_times[i] / 2, abs=2e-4)
+
+
+def test_each_segment_meets_the_corrected_conditions_of_3_14_to_3_17():
+    """docs/errata.md item 12, checked on the samples: a_max from eq. 3.19 computed here from the waypoints,
+    then on every segment |acc| = a_max at t_h = t_i / 4, acc = 0 and snap = 0 at t_a = t_i / 2 (the
+    conditions that make the mirrored half C4), half the segment covered by t_a (eq. 3.16) and t_i of
+    eq. 3.17. The printed C = 4 a_max / t_h^3 would give |acc(t_h)| = 13.8 a_max and acc(t_a) != 0."""
+    lengths = np.linalg.norm(np.diff(np.asarray(WAYPOINTS, float), axis=0), axis=1)
+    a_max = 525 / 64 * np.sqrt(lengths).sum() ** 2 / TRAJ.duration**2
+    t_seg = 5 / 8 * np.sqrt(21 * lengths / a_max)
+    assert np.allclose(TRAJ.segment_times, t_seg, rtol=1e-12)
+    for t0, t_i, s_i, a, b in zip(TRAJ.starts, t_seg, lengths, WAYPOINTS[:-1], WAYPOINTS[1:]):
+        at_h, at_a = TRAJ.sample(t0 + t_i / 4), TRAJ.sample(t0 + t_i / 2)
+        assert np.linalg.norm(at_h.acc) == pytest.approx(a_max, rel=1e-9)
+        assert np.allclose(at_a.acc, 0.0, atol=1e-9 * a_max)
+        assert np.allclose(at_a.snap, 0.0, atol=1e-9 * a_max / t_i**2)
+        assert np.allclose(at_a.pos, (np.asarray(a) + np.asarray(b)) / 2, atol=1e-9 * s_i)
 
 
 @pytest.mark.parametrize("t", np.concatenate([np.linspace(0.01, 19.99, 37), TRAJ.starts[1:-1],

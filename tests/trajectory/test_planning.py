@@ -1,10 +1,13 @@
 """Planners against the feasibility limits: searches find the boundary, requests get verdicts."""
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
 from flightstack.mission.scenarios import load_scenario
 from flightstack.params import VehicleParams
+from flightstack.trajectory import planning
 from flightstack.trajectory.feasibility import FeasibilityChecker, Limits
 from flightstack.trajectory.planning import InfeasibleRequest, plan
 
@@ -153,3 +156,81 @@ def test_tiny_and_mixed_segments_plan_and_check_honestly(planner):
 def test_a_flight_too_long_to_check_is_refused_clearly():
     with pytest.raises(ValueError, match="check samples"):
         plan("linear", LINEAR63, P, time_s=1e7)
+
+
+# --- the searches against a brute-force scan (docs/errata.md item 15) ---------------------------
+
+@dataclass
+class Search:
+    """One search of the spline planner: its feasibility check, its answer, the values it checked."""
+
+    feasible: object
+    answer: float
+    checked: list
+
+
+def _counting(feasible, checked: list):
+    def counted(x: float) -> bool:
+        checked.append(x)
+        return feasible(x)
+    return counted
+
+
+@pytest.fixture(scope="module")
+def spline_searches():
+    """Plan SHORT with the spline planner, recording its v_max search (``_largest``, bracket and bisection)
+    and its t_s search (the ``_bisect`` from t_s = L / v_max towards 0) with the very checks they use."""
+    searches = {}
+    real_largest, real_bisect = planning._largest, planning._bisect
+
+    def largest(feasible, guess, *args, **kwargs):
+        checked = []
+        answer = real_largest(_counting(feasible, checked), guess, *args, **kwargs)
+        searches["v_max"] = Search(feasible, answer, checked)
+        return answer
+
+    def bisect(ok, good, bad):
+        checked = []
+        answer = real_bisect(_counting(ok, checked), good, bad)
+        if bad == 0.0:  # only the ramp-time search bisects towards 0
+            searches["t_s"] = Search(ok, answer, checked)
+        return answer
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(planning, "_largest", largest)
+        mp.setattr(planning, "_bisect", bisect)
+        plan("spline", SHORT, P)
+    return searches
+
+
+def _scan_boundary(feasible, grid: np.ndarray) -> tuple[float, float]:
+    """(last, first): the grid's values either side of its one change of verdict, in grid order.
+
+    The scan must see one change only (the monotone verdict the bisection relies on)."""
+    verdicts = np.array([feasible(x) for x in grid])
+    changes = np.flatnonzero(verdicts[1:] != verdicts[:-1])
+    assert len(changes) == 1, f"the verdict changes {len(changes)} times along the scan"
+    return float(grid[changes[0]]), float(grid[changes[0] + 1])
+
+
+@pytest.mark.parametrize("name, grid", [
+    ("v_max", np.arange(1, 301) * 0.025),  # cruise speeds 0.025 .. 7.5 m/s: feasible, then not
+    ("t_s", np.arange(1, 151) * 0.02),  # ramp times 0.02 .. 3 s (up to about L / v_max): infeasible, then feasible
+])
+def test_the_bisection_finds_the_boundary_a_brute_force_scan_finds(spline_searches, name, grid):
+    """Thesis 3.1.1 steps v_max (t_s) until a limit breaks; the planner bisects a bracket instead. Scanning
+    the same check on a fixed grid finds the boundary between two grid values; the bisection's answer must
+    pass the check and lie between the scan's last value on the answer's side minus the bisection's
+    tolerance (REL_TOL of its feasible end) and the scan's first value on the other side, i.e. within one
+    grid step, with a tenth of the scan's evaluations or fewer."""
+    search = spline_searches[name]
+    step = float(grid[1] - grid[0])
+    tol = planning.REL_TOL * search.answer
+    assert tol < step  # the grid is the coarser resolution
+    before, after = _scan_boundary(search.feasible, grid)
+    assert search.feasible(search.answer)
+    if name == "v_max":  # feasible below the boundary
+        assert search.feasible(before) and before - tol <= search.answer < after
+    else:  # feasible above it
+        assert search.feasible(after) and before < search.answer <= after + tol
+    assert 10 * len(search.checked) <= len(grid)

@@ -75,7 +75,7 @@ def test_quintic_is_c4_at_every_knot_and_junction():
 
 
 def test_cubic_jerk_jumps_at_the_knots():
-    """ERRATA 11: the thesis's cubic is C2; jerk jumps at each knot, the quintic's does not."""
+    """docs/errata.md item 11: the thesis's cubic is C2; jerk jumps at each knot, the quintic's does not."""
     jumps = []
     for t in CUBIC.knot_times()[1:-1]:
         a, b = CUBIC.sample(t - 1e-9), CUBIC.sample(t + 1e-9)
