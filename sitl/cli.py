@@ -102,8 +102,10 @@ def _run(args: argparse.Namespace) -> int:
         params = vehicle_params(args.config)
         req = flight_request(args.scenario, args.planner, args.time, args.speed)
         planner = req.planner
+        if args.spline == "cubic" and planner != "spline":
+            raise ValueError(f"--spline cubic goes with the spline planner, not {planner!r}")
         planned = plan(planner, req.waypoints.positions, params, time_s=req.time_s, speed_m_s=req.speed_m_s,
-                       yaws_rad=req.waypoints.yaws)
+                       yaws_rad=req.waypoints.yaws, cubic=args.spline == "cubic")
     except (InfeasibleRequest, NoFeasiblePlan) as exc:
         return fail(f"plan refused: {exc}", 1)
     except (ParamError, ValueError) as exc:
@@ -127,9 +129,11 @@ def _run(args: argparse.Namespace) -> int:
             return 2
     if args.json:
         print(json.dumps({**summary, "controller": args.controller, "scenario": args.scenario,
-                          "planner": planner, "plan_feasible": planned.report.feasible}, indent=2))
+                          "planner": planner, "spline": args.spline if planner == "spline" else None,
+                          "plan_feasible": planned.report.feasible}, indent=2))
     else:
-        print(f"Closed loop: {args.controller} on {args.scenario} ({planner}, {planned.report.duration_s:.2f} s, "
+        shape = f"{planner}, {args.spline}" if planner == "spline" else planner
+        print(f"Closed loop: {args.controller} on {args.scenario} ({shape}, {planned.report.duration_s:.2f} s, "
               f"plan {'feasible' if planned.report.feasible else 'INFEASIBLE'}), {args.rate:g} Hz, "
               f"noise {args.noise}, delay compensation {args.delay_comp}, mass x{args.mass_scale:g}, "
               f"inertia x{args.inertia_scale:g}")
@@ -364,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="command lead [s] (default: the rotor time constant at hover)")
     p.add_argument("--torque-model", choices=["exact", "thesis"], default="exact",
                    help="flatness torques: exact (corrected W, gyroscopic term; default) or thesis "
-                   "(eq. 1.2 as printed, to see ERRATA 2-3 in flight)")
+                   "(eq. 1.2 as printed, to see docs/errata.md items 2-3 in flight)")
     p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a figure: path, error, rotor speeds")
@@ -377,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     req = p.add_mutually_exclusive_group()
     req.add_argument("--speed", type=float, metavar="V", help="spline cruise speed [m/s] (else mean speed)")
     req.add_argument("--time", type=float, metavar="T", help="total time [s]")
+    p.add_argument("--spline", choices=("quintic", "cubic"), default="quintic",
+                   help="the spline planner's path: the C4 quintic (default) or the thesis's cubic (C2 only)")
     p.add_argument("--delay-comp", choices=("on", "off"), default="on", help="one-step delay compensation")
     _plant_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -435,6 +441,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="histograms of the period error and the latency")
     p.set_defaults(func=_timing)
+
+    p = sub.add_parser("reproduce", help="fly every study of the thesis's chapter 4 on all cores and write a report "
+                       "that judges each of its claims (report.md, report.html)")
+    from sitl.reproduce import add_arguments as reproduce_arguments
+    from sitl.reproduce import run_command as reproduce
+
+    reproduce_arguments(p)
+    p.set_defaults(func=reproduce)
 
     p = sub.add_parser("demo", help="fly a scenario through both processes in lockstep and print the summary")
     p.add_argument("--scenario", default="spiral", help="spiral or linear63 (default spiral)")
