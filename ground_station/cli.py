@@ -6,6 +6,7 @@
     gcs [--link ...] fly FILE [--log FILE.tlog] [--timeout S]
     gcs log FILE.tlog
     gcs plot FILE.tlog [--out PREFIX]
+    gcs replay FILE.tlog [--truth truth.csv] [--out replay.html] [--fps N]
     gcs demo [--out DIR]
 
 Exit status: 0 done, 1 the vehicle refused or did not answer (the message says which and
@@ -210,6 +211,17 @@ def _plot(args) -> int:
     return 0
 
 
+def _replay(args) -> int:
+    from ground_station.replay import read_truth, write_replay
+    from ground_station.telemetry import read_flight_log
+
+    out = Path(args.out) if args.out else Path(args.file).with_name(f"{Path(args.file).stem}_replay.html")
+    log = read_flight_log(args.file)
+    truth = read_truth(args.truth) if args.truth else None
+    print(write_replay(log, out, truth, fps=args.fps, title=Path(args.file).name))
+    return 0
+
+
 def _demo(args) -> int:
     from ground_station.demo import run_demo
 
@@ -259,6 +271,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", metavar="FILE.tlog")
     p.add_argument("--out", metavar="PREFIX", help="a folder, or a prefix for the PNG files (default: the log's name)")
     p.set_defaults(func=_plot)
+
+    p = sub.add_parser("replay", help="a self-contained HTML page that replays a .tlog in 3D: the vehicle at its "
+                                      "attitude, the paths, modes, mission items and tracking error over time")
+    p.add_argument("file", metavar="FILE.tlog")
+    p.add_argument("--truth", metavar="truth.csv", help="the simulator's truth log (sitl serve --log), drawn as a "
+                                                        "third path")
+    p.add_argument("--out", metavar="FILE.html", help="where to write the page (default: the log's name with "
+                                                      "_replay.html, beside it); replay.html#t=12.5 opens at 12.5 s")
+    p.add_argument("--fps", type=float, default=20.0, metavar="N",
+                   help="frames per second of flight, 1..50 (default 20)")
+    p.set_defaults(func=_replay)
     return parser
 
 
@@ -268,6 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     from ground_station.mission_client import MissionError
     from ground_station.param_client import ParamError
     from ground_station.plots import PlotOutputError
+    from ground_station.replay import ReplayOutputError, TruthLogError
     from ground_station.telemetry import TelemetryLogError
 
     parser = build_parser()
@@ -283,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
             TimeoutError) as exc:  # first: TimeoutError is an OSError
         print(f"\ngcs: {exc}", file=sys.stderr)
         return EXIT_REFUSED
-    except (MissionFileError, TelemetryLogError, PlotOutputError, ValueError, OSError) as exc:
+    except (MissionFileError, TelemetryLogError, PlotOutputError, ReplayOutputError, TruthLogError, ValueError,
+            OSError) as exc:
         print(f"\ngcs: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

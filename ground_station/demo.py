@@ -3,14 +3,14 @@
 Starts ``sitl serve`` (the plant in lockstep, the vehicle on the ground) and ``flightstack
 run`` (the vehicle, waiting for a ground station), writes the demo mission (the thesis's
 spiral: take off, the 129 waypoints at 4 m/s, land at the top's foot), flies it with
-``gcs fly`` (upload, arm, take off, start, progress, a .tlog), writes the figures, and
-prints where everything is. Ctrl-C stops all three cleanly; every process is stopped at
-the end whatever happened.
+``gcs fly`` (upload, arm, take off, start, progress, a .tlog), writes the figures and, once
+the processes have stopped, the replay page, and prints where everything is. Ctrl-C stops all
+three cleanly; every process is stopped at the end whatever happened.
 
 The folder it names holds: ``demo.waypoints`` (the mission), ``flight.tlog``, the three
 figures (``flight_path_3d.png``, ``flight_position_error.png``, ``flight_rotor_speeds.png``),
-and the logs of the two processes (``sitl.log``, ``vehicle.log``, ``truth.csv``,
-``onboard.csv``).
+the replay page (``flight_replay.html``: ``gcs replay`` of the log with the truth), and the
+logs of the two processes (``sitl.log``, ``vehicle.log``, ``truth.csv``, ``onboard.csv``).
 """
 
 from __future__ import annotations
@@ -166,5 +166,8 @@ def run_demo(out: Path | None = None) -> int:
             if watch is not None:
                 watch.stop()
             stop_processes(procs)
-    print(f"gcs demo: done; the mission, the telemetry log, the figures and the process logs are in {out.resolve()}")
-    return status
+    replay = gcs(["replay", str(out / "flight.tlog"), "--truth", str(out / "truth.csv"), "--out",
+                  str(out / "flight_replay.html")])  # the truth log complete: sitl has stopped
+    print(f"gcs demo: done; the mission, the telemetry log, the figures, the replay page and the process logs are in "
+          f"{out.resolve()}")
+    return status or replay

@@ -58,11 +58,13 @@ def test_the_demo_flies_the_spiral_from_a_cold_start_and_leaves_the_log_and_the_
     assert any((tmp_path / "empty-numba-cache").rglob("*.nbi"))  # and left them for the next run
     names = {p.name for p in out.iterdir()}
     assert {"demo.waypoints", "flight.tlog", "flight_path_3d.png", "flight_position_error.png",
-            "flight_rotor_speeds.png", "sitl.log", "vehicle.log"} <= names
+            "flight_rotor_speeds.png", "flight_replay.html", "sitl.log", "vehicle.log"} <= names
     log = read_flight_log(out / "flight.tlog")
     assert log.pos_enu_m[:, 2].max() == pytest.approx(9.0, abs=0.2)  # the spiral's top
     assert "touchdown" in " ".join(s.text for s in log.status)
     assert str(out.resolve()) in stdout
+    assert f"{out / 'flight_replay.html'}\n" in stdout  # its path said, as the figures' are
+    assert not any(p.name.endswith(".tmp") for p in out.iterdir())
 
 
 def demo(tmp_path) -> subprocess.Popen:
