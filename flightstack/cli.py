@@ -329,7 +329,7 @@ def _run(args: argparse.Namespace) -> int:
         rates = settings.rates(rate_hz)
         prepare_kernels("flightstack run")
         load_link_kernels("flightstack run")
-        controller = make_controller(controller_name, params, rate_hz)
+        controller = make_controller(controller_name, params, rate_hz, **config.weights(controller_name))
         pipeline = ControlPipeline(controller, delay_compensation=delay_comp)
         end_s, mission = None, None
         if source:

@@ -10,6 +10,10 @@ One TOML file, every table optional::
     rate_hz = 500.0
     [flight]           # any subset of FlightSettings (flightstack/mission/flight.py)
     land_speed_m_s = 0.3
+    [controller.feedback_lin]   # a controller's keyword weights, used whenever that controller flies
+    mass_tau_s = 1.0            # (each controller's module documents its own; the rest keep their defaults)
+    [controller.lqg]
+    k_ref = [2.0, 2.0, 3.0]
 
 Command-line flags win over the file, the file over the defaults. ``flightstack params
 --toml`` prints a complete file to start from. An unknown table or key, a value of the
@@ -21,8 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from flightstack.mission.flight import FlightSettings
@@ -120,6 +126,13 @@ class Config:
     vehicle: VehicleParams = dataclasses.field(default_factory=VehicleParams)
     loop: LoopSettings = dataclasses.field(default_factory=LoopSettings)
     flight: FlightSettings = dataclasses.field(default_factory=FlightSettings)
+    controller: Mapping[str, Mapping[str, Any]] = dataclasses.field(default_factory=lambda: MappingProxyType({}))
+    """the ``[controller.NAME]`` tables: controller name -> the keyword weights given for it (read-only)"""
+
+    def weights(self, controller: str) -> dict[str, Any]:
+        """The keyword weights the file gives ``controller`` (``make_controller(name, params, rate_hz, **weights)``);
+        {} for none."""
+        return dict(self.controller.get(controller, {}))
 
 
 def _typed(cls, table: dict[str, Any], section: str, path: str | Path):
@@ -143,16 +156,56 @@ def _typed(cls, table: dict[str, Any], section: str, path: str | Path):
         raise ParamError(str(exc), field_name=section, path=path) from None
 
 
+def _controller_weights(tables: dict[str, Any], vehicle: VehicleParams, rate_hz: float,
+                        path: str | Path) -> Mapping[str, Mapping[str, Any]]:
+    """The ``[controller.NAME]`` tables, checked: NAME a controller, each key one of its keyword weights (those the
+    vehicle's parameters carry, ``link/parameter_table.py``), of its default's type (numbers for numbers, arrays as
+    tuples), and the controller built with them for ``vehicle`` at ``rate_hz`` without refusing them."""
+    from flightstack.control.registry import controller_class
+    from flightstack.link.parameter_table import controller_keywords
+
+    out = {}
+    for name, table in tables.items():
+        where = f"controller.{name}"
+        if name not in CONTROLLER_NAMES:
+            raise ParamError(f"unknown controller; known: {', '.join(CONTROLLER_NAMES)}", field_name=where, path=path)
+        if not isinstance(table, dict):
+            raise ParamError("must be a table", field_name=where, path=path)
+        known, weights = controller_keywords(name), {}
+        for key, value in table.items():
+            if key not in known:
+                raise ParamError(f"unknown weight of {name} (known: {', '.join(known)})", field_name=f"{where}.{key}",
+                                 path=path)
+            text = isinstance(known[key], str)
+            if isinstance(value, list):
+                value = tuple(value)
+            items = value if isinstance(value, tuple) else (value,)
+            if text != isinstance(value, str) or not text and not all(
+                    isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+                raise ParamError(f"must be {'a string' if text else 'a number or an array of numbers'}, got {value!r}",
+                                 field_name=f"{where}.{key}", path=path)
+            weights[key] = value
+        try:
+            controller_class(name)(vehicle, rate_hz, **weights)
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            raise ParamError(f"the {name} controller refuses these weights: {exc}", field_name=where,
+                             path=path) from None
+        out[name] = MappingProxyType(weights)
+    return MappingProxyType(out)
+
+
 def load_config(path: str | Path) -> Config:
     doc = read_toml(path)
     for key, table in doc.items():
-        if key not in ("vehicle", "loop", "flight"):
-            raise ParamError("unknown table; known: [vehicle], [loop], [flight]", field_name=key, path=path)
+        if key not in ("vehicle", "loop", "flight", "controller"):
+            raise ParamError("unknown table; known: [vehicle], [loop], [flight], [controller.NAME]", field_name=key,
+                             path=path)
         if not isinstance(table, dict):
             raise ParamError("must be a table", field_name=key, path=path)
     vehicle = params_from_mapping(doc["vehicle"], path) if "vehicle" in doc else VehicleParams()
-    return Config(vehicle, _typed(LoopSettings, doc.get("loop", {}), "loop", path),
-                  _typed(FlightSettings, doc.get("flight", {}), "flight", path))
+    loop = _typed(LoopSettings, doc.get("loop", {}), "loop", path)
+    return Config(vehicle, loop, _typed(FlightSettings, doc.get("flight", {}), "flight", path),
+                  _controller_weights(doc.get("controller", {}), vehicle, loop.rate_hz, path))
 
 
 def vehicle_params(path: str | Path | None) -> VehicleParams:
@@ -175,5 +228,9 @@ def config_toml(config: Config) -> str:
         lines.append(f"[{section}]")
         for f in dataclasses.fields(settings):
             lines.append(f"{f.name} = {_toml_value(getattr(settings, f.name))}")
+        lines.append("")
+    for name, weights in config.controller.items():
+        lines.append(f"[controller.{name}]")
+        lines += [f"{key} = {_toml_value(list(v) if isinstance(v, tuple) else v)}" for key, v in weights.items()]
         lines.append("")
     return "\n".join(lines)

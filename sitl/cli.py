@@ -23,7 +23,7 @@ import json
 import math
 import sys
 
-from flightstack.config import PLANNER_NAMES, vehicle_params
+from flightstack.config import PLANNER_NAMES, Config, load_config, vehicle_params
 from flightstack.params import ParamError
 from flightstack.trajectory.analytic import Sinusoid
 
@@ -99,7 +99,8 @@ def _run(args: argparse.Namespace) -> int:
         if not getattr(args, name) > 0:
             return fail(f"--{name.replace('_', '-')} must be positive")
     try:
-        params = vehicle_params(args.config)
+        config = load_config(args.config) if args.config else Config()
+        params = config.vehicle
         req = flight_request(args.scenario, args.planner, args.time, args.speed)
         planner = req.planner
         if args.spline == "cubic" and planner != "spline":
@@ -116,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
     result = run_closed_loop(
         args.controller, planned.trajectory, params, rate_hz=args.rate, mass_scale=args.mass_scale,
         inertia_scale=args.inertia_scale, noise=SensorNoise() if args.noise == "on" else SensorNoise.off(),
-        delay_compensation=args.delay_comp == "on", seed=args.seed,
+        delay_compensation=args.delay_comp == "on", seed=args.seed, weights=config.weights(args.controller),
     )
     summary = result.summary()
     if args.plot:
@@ -343,7 +344,8 @@ def _plant_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", choices=("on", "off"), default="on", help="sensor noise (default on)")
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="S", help="true mass / model mass")
     p.add_argument("--inertia-scale", type=float, default=1.0, metavar="S", help="true inertia / model inertia")
-    p.add_argument("--config", metavar="FILE", help="vehicle parameter TOML file (the model; the plant is scaled)")
+    p.add_argument("--config", metavar="FILE", help="configuration TOML file: its [vehicle] (the model; the plant is "
+                   "scaled) and, for run, its [controller.NAME] weights")
 
 
 def _link_arguments(p: argparse.ArgumentParser) -> None:

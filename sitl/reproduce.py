@@ -55,6 +55,10 @@ CRUISE_SPEED_FRACTION = 0.95
 TRACE_DECIMATION = 10
 """every 10th tick (25 Hz) of each run is kept for the figures"""
 VERDICTS = ("reproduced", "refuted", "differs", "not run")
+MASS_ESTIMATE_TAU_S = 1.0
+"""feedback linearization's online mass estimate, when a run has it: its time constant [s] (``mass_tau_s``)"""
+MASS_ESTIMATE_CONFIG = "feedback_lin_mass_estimate.toml"
+"""the configuration file (written beside the report) that turns feedback linearization's mass estimate on"""
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,7 @@ class Run:
     inertia_scale: float = 1.0
     delay_comp: bool = True
     mass_estimate: bool = False
-    """feedback linearization's online mass estimate (``mass_tau_s`` = 1 s)"""
+    """feedback linearization's online mass estimate (``mass_tau_s`` = ``MASS_ESTIMATE_TAU_S``)"""
 
     @property
     def noisy(self) -> bool:
@@ -95,10 +99,9 @@ class Run:
             words.append(f"--inertia-scale {self.inertia_scale:g}")
         if not self.delay_comp:
             words.append("--delay-comp off")
-        command = " ".join(words)
         if self.mass_estimate:
-            command += "  (with feedback_lin's mass_tau_s = 1: not an option of sitl run yet)"
-        return command
+            words.append(f"--config {MASS_ESTIMATE_CONFIG}")
+        return " ".join(words)
 
 
 def studies(quick: bool = False) -> list[Run]:
@@ -178,7 +181,7 @@ def fly(run: Run, trajectory, params) -> dict:
     result = run_closed_loop(run.controller, trajectory, params, mass_scale=run.mass_scale,
                              inertia_scale=run.inertia_scale, noise=SensorNoise() if run.noisy else SensorNoise.off(),
                              delay_compensation=run.delay_comp,
-                             weights={"mass_tau_s": 1.0} if run.mass_estimate else None)
+                             weights={"mass_tau_s": MASS_ESTIMATE_TAU_S} if run.mass_estimate else None)
     t = result.time_s
     ref_speed = np.linalg.norm(trajectory.sample(np.minimum(t, trajectory.duration)).vel, axis=-1)
     out = metrics(t, result.pos_m, result.ref_pos_m, np.atleast_1d(ref_speed), trajectory.duration,
@@ -598,7 +601,8 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
              "continuous loop without delay), the thesis vehicle, seed 0. Noise set-ups: off; thesis (noise on the "
              "LQG's measurements only, the others given the true state, as the thesis simulated them); equal (the "
              "same noise for all). Each verdict follows the rule beside it; the runs behind it are in the table "
-             "at the end with the command that flies each alone.")
+             "at the end with the command that flies each alone (run in this directory: the configuration file "
+             f"{MASS_ESTIMATE_CONFIG} is here).")
     rows = [["section", "the thesis says", "our figures", "verdict", "why", "figure"]]
     rows += [[c.section, c.claim, c.figures or "-", f"**{c.verdict}**", c.why, c.figure if c.figure in figs else "-"]
              for c in found]
@@ -621,7 +625,9 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
             f"</style></head><body><h1>Chapter 4, claim by claim</h1><p>{_esc(intro)}</p><table><tr><th>section</th>"
             f"<th>the thesis says</th><th>our figures</th><th>verdict</th><th>why</th><th>figure</th></tr>{html_rows}"
             f"</table><h2>Figures</h2>{images}<h2>Every run</h2><table>{runs_html}</table></body></html>")
-    for name, data in [*figs.items(), ("report.md", "\n".join(md).encode()), ("report.html", html.encode())]:
+    config = f"[controller.feedback_lin]\nmass_tau_s = {MASS_ESTIMATE_TAU_S!r}\n".encode()
+    for name, data in [*figs.items(), (MASS_ESTIMATE_CONFIG, config), ("report.md", "\n".join(md).encode()),
+                       ("report.html", html.encode())]:
         fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.")
         with os.fdopen(fd, "wb") as f:
             f.write(data)

@@ -1,5 +1,6 @@
 """The vehicle's configuration file: partial tables over defaults, strict checks, a complete template."""
 
+import json
 import subprocess
 import sys
 
@@ -39,6 +40,13 @@ def test_the_template_is_complete_and_loads_back_to_the_defaults(tmp_path):
     ("[wings]\nspan = 3\n", "unknown table"),
     ("[vehicle]\nmass_kg = 0.5\n", "missing"),
     ("[loop\n", "not valid TOML"),
+    ("[controller.pid]\nkp = 1\n", "controller.pid"),
+    ("[controller.lqg]\nkp = 1\n", "controller.lqg.kp"),
+    ("[controller.lqg]\nk_ref = \"high\"\n", "controller.lqg.k_ref"),
+    ("[controller.lqg]\nk_ref = true\n", "controller.lqg.k_ref"),
+    ("[controller.lqg]\nk_ref = -1.0\n", "refuses these weights"),
+    ("[controller.successive]\ninner = 3\n", "must be a string"),
+    ("[controller]\nlqg = 3\n", "controller.lqg"),
 ])
 def test_bad_files_are_refused_naming_the_key_and_the_file(tmp_path, text, words):
     path = tmp_path / "bad.toml"
@@ -61,3 +69,36 @@ def test_every_planner_is_a_config_choice():
     from flightstack.trajectory.planning import PLANNERS
 
     assert PLANNER_NAMES == ("", *PLANNERS)
+
+
+def test_controller_tables_give_each_controller_its_weights(tmp_path):
+    """``[controller.NAME]``: the keyword weights of that controller whenever it flies, in the parameters the
+    ground station sees as well, and back out of the template."""
+    from flightstack.link.parameters import ParameterStore
+
+    path = tmp_path / "c.toml"
+    path.write_text("[controller.feedback_lin]\nmass_tau_s = 1.0\n[controller.lqg]\nk_ref = [2.0, 2.0, 3.0]\n")
+    c = load_config(path)
+    assert c.weights("feedback_lin") == {"mass_tau_s": 1.0} and c.weights("lqg") == {"k_ref": (2.0, 2.0, 3.0)}
+    assert c.weights("successive") == {}
+    store = ParameterStore(c)
+    assert store.weights("feedback_lin")["mass_tau_s"] == 1.0 and store.weights("lqg")["k_ref"] == (2.0, 2.0, 3.0)
+    assert ParameterStore(Config()).weights("feedback_lin")["mass_tau_s"] is None  # off by default
+    again = tmp_path / "again.toml"
+    again.write_text(config_toml(c))
+    assert load_config(again) == c
+
+
+def test_sitl_run_flies_the_weights_of_the_config_file(tmp_path):
+    """Feedback linearization under +50 % mass ends about 0.64 m low with the model's mass; with the online mass
+    estimate of its [controller.feedback_lin] table it ends within a centimetre (docs/results.md)."""
+    path = tmp_path / "estimate.toml"
+    path.write_text("[controller.feedback_lin]\nmass_tau_s = 1.0\n")
+    finals = []
+    for extra in ([], ["--config", str(path)]):
+        out = subprocess.run([sys.executable, "-m", "sitl.cli", "run", "--controller", "feedback_lin", "--mass-scale",
+                              "1.5", "--noise", "off", "--json", *extra], capture_output=True, text=True, timeout=300,
+                             check=False)
+        assert out.returncode == 0, out.stderr
+        finals.append(json.loads(out.stdout)["final_error_m"])
+    assert finals[0] == pytest.approx(0.64, abs=0.02) and finals[1] < 0.01

@@ -152,7 +152,11 @@ class ParameterStore:
         """the starting settings: what the parameters do not cover (the origin) stays theirs"""
         values: dict[str, Number] = {}
         for p in self.parameters:
-            if p.section not in SECTION_SETTINGS:  # weights and the system id: no configuration field
+            given = config.controller.get(p.controller, {}) if p.section == "weights" else {}
+            if p.field in given:  # the configuration file's [controller.NAME] table
+                weight = given[p.field]
+                value = p.from_field(weight[p.index] if isinstance(weight, tuple) and p.index is not None else weight)
+            elif p.section not in SECTION_SETTINGS:  # weights and the system id: no configuration field
                 value = p.default
             else:
                 value = p.from_field(getattr(self._start[SECTION_SETTINGS[p.section]], p.field))
