@@ -68,9 +68,10 @@ low-passed with time constant ``mass_tau_s``; the estimate's ``mass_kg`` replace
 model's 1 / m in xi'', xi''', F(x), G(x) and the predictor. At rest the
 estimate is exact whatever the true thrust, so e_xi'' is the true acceleration error, 0,
 and v = 0 forces e_xi = 0: the two thrust integrators then act as integral action on
-position. That is presumably what the thesis's simulation had (the plant's own
-derivatives; it does not say) and why it reports that feedback linearization holds
-position at the end; it is reported apart from the default. ``mass_tau_s = 1.0`` is the
+position. The thesis's simulation had the same through the plant itself: its appendix
+feeds the controller the plant's true xi'' and xi''' (A.3.1) and angular acceleration
+(A.3.2), which is why it reports that feedback linearization holds position at the end
+(docs/thesis.md); the estimate is reported apart from the default. ``mass_tau_s = 1.0`` is the
 tested value (``tests/control/test_feedback_lin.py``, and a row of
 ``python -m benchmarks.closed_loop``); much faster estimates chase the noise of the start
 ramp, where the 4 m/s spiral with mass and inertia +50 % needs most of the rotors' thrust.
