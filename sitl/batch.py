@@ -49,6 +49,8 @@ class RunResult:
     """(N, 4) rotor speed commands held from each tick"""
     tilt_deg: np.ndarray
     """(N,) true tilt of body z from world z"""
+    quat: np.ndarray
+    """(N, 4) true attitude quaternion (w, x, y, z), body FLU -> world ENU"""
     saturated: np.ndarray
     """(N,) bool: the mixer clamped or scaled the command held from each tick"""
     step_us: np.ndarray
@@ -113,7 +115,7 @@ def run_closed_loop(
     period_us = pipeline.period_usec
     n = math.ceil((trajectory.duration + settle_s) * 1e6 / period_us) + 1
     t = np.zeros(n)
-    pos, ref, rotor, rcmd = (np.full((n, k), np.nan) for k in (3, 3, 4, 4))
+    pos, ref, rotor, rcmd, quat = (np.full((n, k), np.nan) for k in (3, 3, 4, 4, 4))
     tilt, sat, step_us = np.zeros(n), np.zeros(n, bool), np.zeros(n)
     completed, reason, k = True, "", 0
     wall0 = time.perf_counter()
@@ -121,7 +123,7 @@ def run_closed_loop(
         t[k] = plant.time_s
         pos[k], rotor[k] = plant.pos, plant.rotor_speed
         ref[k] = pipeline.references.at(t[k]).sample.pos
-        q = plant.quat
+        q = quat[k] = plant.quat
         tilt[k] = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))))
         if not np.all(np.isfinite(pos[k])):
             completed, reason = False, "state is not finite"
@@ -152,5 +154,5 @@ def run_closed_loop(
         k = n
     wall = time.perf_counter() - wall0
     m_ = max(k, 1)
-    return RunResult(t[:m_], pos[:m_], ref[:m_], rotor[:m_], rcmd[:m_], tilt[:m_], sat[:m_], step_us[:m_],
+    return RunResult(t[:m_], pos[:m_], ref[:m_], rotor[:m_], rcmd[:m_], tilt[:m_], quat[:m_], sat[:m_], step_us[:m_],
                      wall, completed, reason)

@@ -188,7 +188,8 @@ def fly(run: Run, trajectory, params) -> dict:
                   result.rotor_cmd_rad_s, result.saturated)
     keep = slice(None, None, TRACE_DECIMATION)
     out.update(completed=result.completed, reason=result.reason, wall_s=result.wall_s, trace_t=t[keep],
-               trace_err=(result.pos_m - result.ref_pos_m)[keep], trace_rotor=result.rotor_cmd_rad_s[keep])
+               trace_err=(result.pos_m - result.ref_pos_m)[keep], trace_rotor=result.rotor_cmd_rad_s[keep],
+               trace_pos=result.pos_m[keep], trace_quat=result.quat[keep])
     return out
 
 
@@ -564,6 +565,37 @@ def _figures(results: Results) -> dict[str, bytes]:
     return figs
 
 
+def replay_runs() -> list[Run]:
+    """The flights the report gives a 3D replay page: each controller on the spiral at 4 m/s, and feedback
+    linearization at +50 % mass (thesis noise set-up), flights every report has, ``--quick`` too."""
+    return [*(Run(c, "spiral4", "thesis") for c in CONTROLLERS), Run("feedback_lin", "spiral4", "thesis",
+                                                                     mass_scale=1.5)]
+
+
+def replay_name(run: Run) -> str:
+    mass = f"_mass{run.mass_scale:g}" if run.mass_scale != 1.0 else ""
+    return f"replay_{run.controller}_{run.flight}{mass}.html"
+
+
+def flight_log(run: Run, figures: dict):
+    """A flight's trace as the ground station's ``FlightLog`` (world ENU, the trace's 25 Hz), for ``gcs replay``'s
+    page: position, reference, attitude as MAVLink's roll, pitch, yaw, rotor commands, and the run's command as
+    its one status line; no modes or mission items (the in-process loop has none)."""
+    from flightstack.model.attitude import rotation_from_quat
+    from flightstack.model.frames import mavlink_rpy_from_rotation
+    from ground_station.link_io import StatusLine
+    from ground_station.telemetry import FlightLog
+
+    t, pos = figures["trace_t"], figures["trace_pos"]
+    vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
+    rpy = np.array([mavlink_rpy_from_rotation(rotation_from_quat(q)) for q in figures["trace_quat"]])
+    none, ints = np.zeros(0), np.zeros(0, dtype=np.int64)
+    return FlightLog(system_id=1, time_s=t, pos_enu_m=pos, vel_enu_m_s=vel, ref_pos_enu_m=pos - figures["trace_err"],
+                     attitude_time_s=t, attitude_rpy_rad=rpy, rotor_time_s=t, rotor_speed_rad_s=figures["trace_rotor"],
+                     mission_time_s=none, mission_seq=ints, heartbeat_time_s=none, base_mode=ints, custom_mode=ints,
+                     system_status=ints, status=(StatusLine(float(t[0]), 6, run.command()),), skipped_records=0)
+
+
 def _table(rows: list[list[str]]) -> str:
     head, *body = rows
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join("---" for _ in head) + " |"]
@@ -588,8 +620,9 @@ def _runs_table(results: Results) -> list[list[str]]:
 
 
 def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: float) -> tuple[Path, Path]:
-    """``out_dir/report.md`` and ``out_dir/report.html`` (self-contained: figures embedded) and the figures as PNG
-    files beside them; written to temporary names first, so a failure leaves no half-written report."""
+    """``out_dir/report.md`` and ``out_dir/report.html`` (self-contained: figures embedded), the figures as PNG
+    files beside them and a 3D replay page of each of ``replay_runs()`` (``gcs replay``'s); each file written to a
+    temporary name first, so a failure leaves no half-written one."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results = Results(flown)
     found = claims(results)
@@ -608,6 +641,10 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
              for c in found]
     md = ["# Chapter 4, claim by claim", "", intro, "", _table(rows), ""]
     md += [f"![{name}]({name})" for name in figs]
+    replays = [(run, replay_name(run)) for run in replay_runs() if results.get(run) is not None]
+    if replays:
+        md += ["", "## Replays in 3D", "", "Open in a browser (self-contained; `#t=12.5` opens at 12.5 s):", ""]
+        md += [f"* [{name}]({name}): `{run.command()}`" for run, name in replays]
     md += ["", "## Every run", "", _table(_runs_table(results)), ""]
     html_rows = "".join(
         f"<tr><td>{c.section}</td><td>{_esc(c.claim)}</td><td>{_esc(c.figures or '-')}</td>"
@@ -624,7 +661,9 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
             ".refuted{background:#f6d5d5}.differs{background:#fbeecb}.not-run{background:#eee}img{max-width:100%}"
             f"</style></head><body><h1>Chapter 4, claim by claim</h1><p>{_esc(intro)}</p><table><tr><th>section</th>"
             f"<th>the thesis says</th><th>our figures</th><th>verdict</th><th>why</th><th>figure</th></tr>{html_rows}"
-            f"</table><h2>Figures</h2>{images}<h2>Every run</h2><table>{runs_html}</table></body></html>")
+            f"</table><h2>Figures</h2>{images}<h2>Replays in 3D</h2><ul>"
+            + "".join(f"<li><a href='{name}'>{name}</a>: <code>{_esc(run.command())}</code></li>" for run, name in replays)
+            + f"</ul><h2>Every run</h2><table>{runs_html}</table></body></html>")
     config = f"[controller.feedback_lin]\nmass_tau_s = {MASS_ESTIMATE_TAU_S!r}\n".encode()
     for name, data in [*figs.items(), (MASS_ESTIMATE_CONFIG, config), ("report.md", "\n".join(md).encode()),
                        ("report.html", html.encode())]:
@@ -633,6 +672,10 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
             f.write(data)
         os.chmod(tmp, 0o644)  # mkstemp's are private; a report is for reading
         os.replace(tmp, out_dir / name)
+    from ground_station.replay import write_replay
+
+    for run, name in replays:
+        write_replay(flight_log(run, results.get(run)), out_dir / name, title=run.command())
     return out_dir / "report.md", out_dir / "report.html"
 
 
@@ -686,9 +729,11 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"sitl reproduce: {len(runs)} flights on {args.jobs} worker(s) ...", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     flown = fly_all(runs, VehicleParams(), args.jobs, _progress_printer())
+    from ground_station.replay import ReplayOutputError
+
     try:
         md, html = write_report(out, flown, quick=args.quick, wall_s=time.monotonic() - t0)
-    except OSError as exc:
+    except (OSError, ReplayOutputError) as exc:
         print(f"sitl reproduce: cannot write the report in {out}: {exc}", file=sys.stderr)
         return 2
     found = claims(Results(flown))

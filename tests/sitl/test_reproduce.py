@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from sitl.reproduce import VERDICTS, Results, Run, claims, metrics, studies
+from sitl.reproduce import VERDICTS, Results, Run, claims, metrics, replay_name, replay_runs, studies
 
 TIMEOUT_S = 300
 
@@ -113,6 +113,10 @@ def test_the_quick_report_end_to_end(tmp_path):
     assert len(verdicts) == len(claims(flown)) and set(verdicts) <= set(VERDICTS)
     assert "reproduced" in verdicts and "data:image/png;base64," in html
     assert "sitl run --controller" in md and (out / "robustness.png").stat().st_size > 10_000
+    for run in replay_runs():  # gcs replay's page of the flight, linked from both reports
+        page = (out / replay_name(run)).read_text()
+        assert 'id="replay-data"' in page and run.command() in page
+        assert replay_name(run) in md and replay_name(run) in html
 
 
 def test_bad_arguments_are_refused_and_nothing_is_lost(tmp_path):
