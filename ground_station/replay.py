@@ -7,7 +7,8 @@ simulator's true path; a time slider, play/pause and a speed choice; a timeline 
 (HEARTBEAT) and mission items (MISSION_CURRENT) under the tracking error; the vehicle's
 messages (STATUSTEXT) as links to their moments; and at the cursor the mode, the item and
 the tracking error |flown - reference|. ``replay.html#t=12.5`` opens at the frame nearest
-t = 12.5 s; moving the slider or pausing writes the cursor's time into the address.
+t = 12.5 s (``#t=12.5&play`` and ``&play=5`` start playing there, at 1x and 5x); moving the
+slider or pausing writes the cursor's time into the address.
 
 The data is the log as ``read_flight_log`` reads it (world ENU, SI, the vehicle's clock),
 decimated to ``fps`` frames per second of flight: each frame is the logged position sample
@@ -42,8 +43,8 @@ from flightstack.params import VehicleParams
 from ground_station.telemetry import FlightLog
 
 __all__ = ["DEFAULT_FPS", "SPEEDS", "ReplayData", "ReplayOutputError", "TruthLog", "TruthLogError", "body_shape",
-           "drawing_scale", "nearest_frame", "read_truth", "replay_data", "replay_html", "time_from_fragment",
-           "vehicle_points", "write_replay"]
+           "drawing_scale", "nearest_frame", "play_from_fragment", "read_truth", "replay_data", "replay_html",
+           "time_from_fragment", "vehicle_points", "write_replay"]
 
 DEFAULT_FPS = 20.0
 """frames per second of flight (the vehicle sends its position at 50 Hz)"""
@@ -59,6 +60,7 @@ TRUTH_COLUMNS = ("time_usec", "x", "y", "z", "qw", "qx", "qy", "qz")
 """what the replay reads of the simulator's truth log (``sitl/server.py`` LOG_COLUMNS): time [us], position
 world ENU [m], attitude quaternion body FLU -> world ENU"""
 _TIME_FRAGMENT = re.compile(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*")
+_SPEED_FRAGMENT = re.compile(r"[0-9]+(\.[0-9]+)?")
 _COLOURS = {"flown": "#1f77b4", "reference": "#222222", "truth": "#2ca02c", "arms": "#3a3a3a", "nose": "#d62728",
             "rotors": "#ff7f0e"}
 _MODE_COLOURS = {"disarmed": "#bbbbbb", "armed": "#9edae5", "takeoff": "#aec7e8", "hold": "#ffbb78",
@@ -141,6 +143,22 @@ def time_from_fragment(fragment: str) -> float | None:
         key, sep, value = part.partition("=")
         if key == "t" and sep and _TIME_FRAGMENT.fullmatch(value):
             return float(value)
+    return None
+
+
+def play_from_fragment(fragment: str) -> float | None:
+    """The playback speed an address's fragment asks the page to start playing at (``#t=12.5&play``: the page's
+    default 1x, ``#t=12.5&play=5``: 5x), None if it asks none.
+
+    The page's script reads it by the same rule (``hashPlay``): the first ``play`` part, alone or with a plain
+    decimal value that is one of the offered ``SPEEDS``; any other value means no playing.
+    """
+    for part in fragment.removeprefix("#").split("&"):
+        key, sep, value = part.partition("=")
+        if key == "play":
+            if not sep:
+                return 1.0
+            return float(value) if _SPEED_FRAGMENT.fullmatch(value) and float(value) in SPEEDS else None
     return None
 
 
@@ -614,6 +632,17 @@ _PLAYER_JS = r"""
     }
     return null;
   }
+  const speeds = Array.from(speedSel.options).map(function (o) { return Number(o.value); });
+  function hashPlay(hash) {  // as ground_station.replay.play_from_fragment
+    for (const part of hash.replace(/^#/, "").split("&")) {
+      const i = part.indexOf("="), key = i < 0 ? part : part.slice(0, i), value = part.slice(i + 1);
+      if (key === "play") {
+        if (i < 0) return 1;
+        return /^[0-9]+(\.[0-9]+)?$/.test(value) && speeds.indexOf(Number(value)) >= 0 ? Number(value) : null;
+      }
+    }
+    return null;
+  }
   function place(points, k) {  // world ENU = pos + R p, R row-major
     const p = D.pos[k], R = D.R[k], xs = [], ys = [], zs = [];
     for (const b of points) {
@@ -647,6 +676,8 @@ _PLAYER_JS = r"""
     }
     slider.value = k;
     clock.textContent = D.t[k].toFixed(2) + " s";
+    body.setAttribute("data-replay-frame", String(k));  // the moment shown, for a reader of the page (and its tests)
+    body.setAttribute("data-replay-t", String(D.t[k]));
     const p = D.pos[k], item = D.item[k], st = D.status[k];
     let text = row("t", D.t[k].toFixed(2) + " s (frame " + k + " of " + n + ")")
       + row("mode", D.mode[k] >= 0 ? D.modes[D.mode[k]] : "-")
@@ -704,7 +735,7 @@ _PLAYER_JS = r"""
     }
   });
 
-  const wanted = hashTime(location.hash);
+  const wanted = hashTime(location.hash), playAt = hashPlay(location.hash);
   Promise.all([Plotly.newPlot(scene, sceneFig.data, sceneFig.layout, config),
                Plotly.newPlot(timeline, timelineFig.data, timelineFig.layout,
                               Object.assign({}, config, {displayModeBar: false}))])
@@ -717,11 +748,10 @@ _PLAYER_JS = r"""
     })
     .then(function () {
       const hubs = scene.data[D.vehicleTraces.hubs], r = scene.getBoundingClientRect();
-      body.setAttribute("data-replay-frame", String(current));
-      body.setAttribute("data-replay-t", String(D.t[current]));
       body.setAttribute("data-replay-hubs", JSON.stringify([hubs.x, hubs.y, hubs.z]));
       body.setAttribute("data-replay-scene", JSON.stringify([r.left, r.top, r.width, r.height]));
       body.setAttribute("data-replay-ready", "1");
+      if (playAt !== null) { speedSel.value = String(playAt); start(); }
     })
     .catch(function (err) {
       body.setAttribute("data-replay-error", String(err && err.message ? err.message : err));

@@ -33,6 +33,7 @@ from ground_station.replay import (
     TruthLogError,
     drawing_scale,
     nearest_frame,
+    play_from_fragment,
     read_truth,
     replay_data,
     replay_html,
@@ -213,6 +214,14 @@ def test_the_address_picks_the_nearest_frame():
     for t, k in cases.items():  # the nearest; exactly between two (0.15, 0.6), the earlier
         assert nearest_frame(frames, t) == k, t
     assert nearest_frame(frames, math.nan) == 0
+
+
+@pytest.mark.timeout(30)
+def test_the_address_can_ask_the_page_to_play():
+    assert play_from_fragment("#t=12.5&play") == 1.0 and play_from_fragment("#play=5&t=1") == 5.0
+    assert play_from_fragment("#t=3&play=0.5") == 0.5 and play_from_fragment("play=10") == 10.0
+    for none in ("", "#t=3", "#play=3", "#play=", "#play=0x5", "#play=5x", "#play=-1", "#play=nan", "#player"):
+        assert play_from_fragment(none) is None, none  # 3 is not an offered speed
     assert drawing_scale(5.0, ARM_M) == 1.0 and drawing_scale(10.0, ARM_M) == 2.0
     assert drawing_scale(100.0, ARM_M) == 20.0 and drawing_scale(1000.0, ARM_M) == 200.0
 
@@ -293,13 +302,14 @@ def test_bad_input_exits_2_and_writes_nothing(flight, tmp_path, capsys, monkeypa
 # ----------------------------------------------------------------------------- in a browser
 
 
-def run_browser(url: str, profile, png) -> tuple[str, str]:
-    """Headless chromium: a screenshot of ``url`` to ``png`` and its DOM once the page has run; (DOM, log).
+def run_browser(url: str, profile, png=None) -> tuple[str, str]:
+    """Headless chromium: its DOM once the page has run for 3 s of the browser's virtual time, and a screenshot of
+    ``url`` to ``png`` when given (not while the page plays: the screenshot then waits for it to end); (DOM, log).
     At most 60 s; the browser and everything it started are killed if it is still running then."""
     cmd = [BROWSER, "--headless", "--disable-gpu", "--enable-unsafe-swiftshader", "--no-sandbox",
            "--enable-logging=stderr", "--v=0", f"--user-data-dir={profile}", "--window-size=1280,900",
            "--force-device-scale-factor=1", "--hide-scrollbars", "--virtual-time-budget=3000", "--no-first-run",
-           f"--screenshot={png}", "--dump-dom", url]
+           *([f"--screenshot={png}"] if png is not None else []), "--dump-dom", url]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         dom, log = proc.communicate(timeout=60)
@@ -343,3 +353,20 @@ def test_the_page_draws_without_errors_and_moves_the_vehicle(flight, tmp_path):
         assert len(np.unique(shots[name].reshape(-1, 3), axis=0)) > 50  # a drawn scene, not a blank canvas
     changed = np.any(np.abs(shots["a"] - shots["b"]) > 0.1, axis=2)
     assert changed.sum() > 100  # the vehicle moved (and turned) in the scene
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.skipif(BROWSER is None, reason=f"no chromium to load the page headless: install it with `{INSTALL}`")
+def test_the_page_plays(flight, tmp_path):
+    """``#t=0.5&play`` starts playing at 1x: after the browser's 3 s of virtual time the page shows a moment
+    seconds later (or the last one, where playing stops), drawn where Python puts the vehicle then."""
+    log = read_flight_log(flight[0])
+    data = replay_data(log)
+    page = write_replay(log, tmp_path / "replay.html")
+    dom, console = run_browser(f"{page.as_uri()}#t=0.5&play", tmp_path / "profile")
+    assert "Uncaught" not in console, console[-3000:]
+    attrs = body_attributes(dom)
+    assert "data-replay-error" not in attrs and attrs.get("data-replay-ready") == "1", (attrs, console[-3000:])
+    shown = float(attrs["data-replay-t"])
+    assert shown >= 2.0, attrs  # it moved on by 1.5 s or more of the 3 s the browser let pass
+    assert shown <= data.frame_time_s[-1]
