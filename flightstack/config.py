@@ -162,7 +162,7 @@ def _controller_weights(tables: dict[str, Any], vehicle: VehicleParams, rate_hz:
     vehicle's parameters carry, ``link/parameter_table.py``), of its default's type (numbers for numbers, arrays as
     tuples), and the controller built with them for ``vehicle`` at ``rate_hz`` without refusing them."""
     from flightstack.control.registry import controller_class
-    from flightstack.link.parameter_table import controller_keywords
+    from flightstack.link.parameter_table import OPTION_KEYWORDS, controller_keywords
 
     out = {}
     for name, table in tables.items():
@@ -172,6 +172,7 @@ def _controller_weights(tables: dict[str, Any], vehicle: VehicleParams, rate_hz:
         if not isinstance(table, dict):
             raise ParamError("must be a table", field_name=where, path=path)
         known, weights = controller_keywords(name), {}
+        known.update({option: None for option in OPTION_KEYWORDS.get(name, ())})
         for key, value in table.items():
             if key not in known:
                 raise ParamError(f"unknown weight of {name} (known: {', '.join(known)})", field_name=f"{where}.{key}",

@@ -12,7 +12,8 @@ the default quintic spline and with the thesis's cubic; the three thesis control
 three noise set-ups: ``off``, ``thesis`` (noise on the LQG's measurements only, as the thesis simulated it: the other
 two controllers were given the true state) and ``equal`` (the same noise for all); mass +10..50 % and mass plus
 inertia +10..50 % in 10 % steps on the spiral at 4 m/s (thesis noise set-up); delay compensation on and off;
-feedback linearization with its optional online mass estimate. Every row of the report comes with the ``sitl run``
+feedback linearization with its optional online mass estimate, and told the plant's mass (the acceleration and jerk
+it feeds back then the plant's own, as the thesis's appendix A.3 fed them). Every row of the report comes with the ``sitl run``
 command that flies it alone (where ``sitl run`` can express it).
 
 The module is pure computation and file writing; :func:`main` is the command line.
@@ -38,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flightstack.estimation.noise import SensorNoise
+from flightstack.params import VehicleParams
 
 THESIS_CONTROLLERS = ("successive", "lqg", "feedback_lin")
 CONTROLLERS = (*THESIS_CONTROLLERS, "geometric")
@@ -55,10 +57,14 @@ CRUISE_SPEED_FRACTION = 0.95
 TRACE_DECIMATION = 10
 """every 10th tick (25 Hz) of each run is kept for the figures"""
 VERDICTS = ("reproduced", "refuted", "differs", "not run")
+_MODEL = VehicleParams()
+"""the thesis vehicle, the controllers' model in every run (read-only: a frozen dataclass)"""
 MASS_ESTIMATE_TAU_S = 1.0
 """feedback linearization's online mass estimate, when a run has it: its time constant [s] (``mass_tau_s``)"""
-MASS_ESTIMATE_CONFIG = "feedback_lin_mass_estimate.toml"
-"""the configuration file (written beside the report) that turns feedback linearization's mass estimate on"""
+FL_MASSES = ("model", "estimate", "plant")
+"""the mass feedback linearization's acceleration and jerk use: the model's (its default), its online estimate
+from the accelerometer, or the plant's, told to it (the plant's own derivatives, as the thesis's appendix A.3
+fed them)"""
 
 
 @dataclass(frozen=True)
@@ -73,8 +79,27 @@ class Run:
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
     delay_comp: bool = True
-    mass_estimate: bool = False
-    """feedback linearization's online mass estimate (``mass_tau_s`` = ``MASS_ESTIMATE_TAU_S``)"""
+    fl_mass: str = "model"
+    """feedback linearization's mass, one of ``FL_MASSES``: "estimate" is ``mass_tau_s`` = ``MASS_ESTIMATE_TAU_S``,
+    "plant" is ``plant_mass_kg`` = the plant's mass"""
+
+    def weights(self, params) -> dict:
+        """The controller's keyword weights this run sets for the model ``params``."""
+        if self.fl_mass == "estimate":
+            return {"mass_tau_s": MASS_ESTIMATE_TAU_S}
+        if self.fl_mass == "plant":
+            return {"plant_mass_kg": params.mass_kg * self.mass_scale}
+        return {}
+
+    def config_file(self, params) -> tuple[str, str] | None:
+        """(file name, TOML text) of the configuration file that gives ``sitl run`` this run's weights, None when
+        it needs none (the report writes the files beside it)."""
+        weights = self.weights(params)
+        if not weights:
+            return None
+        scale = f"_{self.mass_scale:g}" if self.fl_mass == "plant" else ""
+        lines = [f"[controller.{self.controller}]", *(f"{k} = {v!r}" for k, v in weights.items())]
+        return f"{self.controller}_{self.fl_mass}_mass{scale}.toml", "\n".join(lines) + "\n"
 
     @property
     def noisy(self) -> bool:
@@ -83,7 +108,7 @@ class Run:
     def key(self) -> tuple:
         """What the flight depends on (the noise set-up resolved for this controller): equal keys, one flight."""
         return (self.controller, self.flight, self.noisy, self.spline if FLIGHTS[self.flight][1] == "spline" else "",
-                self.mass_scale, self.inertia_scale, self.delay_comp, self.mass_estimate)
+                self.mass_scale, self.inertia_scale, self.delay_comp, self.fl_mass)
 
     def command(self) -> str:
         """The ``sitl run`` command that flies this run alone."""
@@ -99,8 +124,9 @@ class Run:
             words.append(f"--inertia-scale {self.inertia_scale:g}")
         if not self.delay_comp:
             words.append("--delay-comp off")
-        if self.mass_estimate:
-            words.append(f"--config {MASS_ESTIMATE_CONFIG}")
+        config = self.config_file(_MODEL)
+        if config is not None:
+            words.append(f"--config {config[0]}")
         return " ".join(words)
 
 
@@ -118,8 +144,8 @@ def studies(quick: bool = False) -> list[Run]:
         for scale in (1.5,) if quick else MASS_STEPS:
             runs += [Run(controller, "spiral4", "thesis", mass_scale=scale),
                      Run(controller, "spiral4", "thesis", mass_scale=scale, inertia_scale=scale)]
-    runs += [Run("feedback_lin", "spiral4", "thesis", mass_scale=1.5, inertia_scale=inertia, mass_estimate=True)
-             for inertia in (1.0, 1.5)]
+    runs += [Run("feedback_lin", "spiral4", "thesis", mass_scale=1.5, inertia_scale=inertia, fl_mass=mass)
+             for inertia in (1.0, 1.5) for mass in ("estimate", "plant")]
     unique: dict[tuple, Run] = {}
     for run in runs:
         unique.setdefault(run.key(), run)
@@ -181,7 +207,7 @@ def fly(run: Run, trajectory, params) -> dict:
     result = run_closed_loop(run.controller, trajectory, params, mass_scale=run.mass_scale,
                              inertia_scale=run.inertia_scale, noise=SensorNoise() if run.noisy else SensorNoise.off(),
                              delay_compensation=run.delay_comp,
-                             weights={"mass_tau_s": MASS_ESTIMATE_TAU_S} if run.mass_estimate else None)
+                             weights=run.weights(params))
     t = result.time_s
     ref_speed = np.linalg.norm(trajectory.sample(np.minimum(t, trajectory.duration)).vel, axis=-1)
     out = metrics(t, result.pos_m, result.ref_pos_m, np.atleast_1d(ref_speed), trajectory.duration,
@@ -377,14 +403,16 @@ def claims(results: Results) -> list[Claim]:
                       "reproduced if at +50 % mass it ends over 50 mm low while its horizontal RMSE stays under 3x "
                       "the nominal one (or 15 mm)")
 
-    def fl_holds(heavy, estimate):
-        return Judged(f"+50 % mass: final error {_mm(heavy['final_error_m'])} (z {_mm(heavy['final_z_m'])}); with the "
-                      f"online mass estimate {_mm(estimate['final_error_m'])}",
-                      "reproduced" if heavy["final_error_m"] < 0.01 else "refuted",
-                      "reproduced if it ends within 10 mm at +50 % mass. Its xi'' and xi''' come from the model and "
-                      "its own thrust states, which cannot see a mass error; the thesis's appendix A.3 fed the "
-                      "plant's true derivatives instead (that variant is not run yet); the online mass estimate is "
-                      "this stack's remedy")
+    def fl_holds(heavy, estimate, plant):
+        held = heavy["final_error_m"] < 0.01
+        return Judged(f"+50 % mass: final error {_mm(heavy['final_error_m'])} (z {_mm(heavy['final_z_m'])}) with the "
+                      f"model's mass; {_mm(plant['final_error_m'])} told the plant's (the thesis's set-up); "
+                      f"{_mm(estimate['final_error_m'])} with its online mass estimate",
+                      "reproduced" if held else "differs" if plant["final_error_m"] < 0.01 else "refuted",
+                      "reproduced if it ends within 10 mm at +50 % mass as it is; differs if only when told the "
+                      "plant's mass, so that the acceleration and jerk it feeds back are the plant's own, as the "
+                      "thesis's appendix A.3.1 fed them. With the model's mass they come from the model and its own "
+                      "thrust states, which cannot see a mass error; the online estimate is this stack's remedy")
 
     def fl_sensitive(*f):
         ratios = [h["rmse_ramps_m"] / h["rmse_cruise_m"] for h in f]
@@ -456,7 +484,8 @@ def claims(results: Results) -> list[Claim]:
            "robustness.png", [Run(c, "spiral4", "thesis"), mass[c]], z_offset)
           for c, label in (("successive", "Successive"), ("lqg", "The LQG"))],
         ("4.1.3", "Feedback linearization keeps the end position exactly under extra mass", "robustness.png",
-         [mass["feedback_lin"], dataclasses.replace(mass["feedback_lin"], mass_estimate=True)], fl_holds),
+         [mass["feedback_lin"], dataclasses.replace(mass["feedback_lin"], fl_mass="estimate"),
+          dataclasses.replace(mass["feedback_lin"], fl_mass="plant")], fl_holds),
         ("4.1.3", "Feedback linearization is the most sensitive to the mass error while accelerating",
          "robustness.png", list(mass.values()), fl_sensitive),
         *[("4.1.4", (f"{label}: the inertia error barely changes the tracking (the differences are at the start and the "
@@ -612,7 +641,8 @@ def _runs_table(results: Results) -> list[list[str]]:
         nums = [f"{f[k] * 1000:.1f}" for k in ("rmse_m", "rmse_xy_m", "rmse_z_m", "max_error_m", "final_z_m")] \
             if done else ["-"] * 5
         sat = f"{np.nanmean([f['saturation_ramps'], f['saturation_cruise']]):.1%}" if done else "-"
-        rows.append([run.controller + (" (mass estimate)" if run.mass_estimate else ""), run.flight, run.noise,
+        rows.append([run.controller + ("" if run.fl_mass == "model" else f" ({run.fl_mass}'s mass)"), run.flight,
+                     run.noise,
                      run.spline if FLIGHTS[run.flight][1] == "spline" else "", f"{run.mass_scale:g}",
                      f"{run.inertia_scale:g}", "on" if run.delay_comp else "off", *nums, sat,
                      "yes" if done else f"no: {f.get('reason', '')}", f"`{run.command()}`"])
@@ -634,8 +664,8 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
              "continuous loop without delay), the thesis vehicle, seed 0. Noise set-ups: off; thesis (noise on the "
              "LQG's measurements only, the others given the true state, as the thesis simulated them); equal (the "
              "same noise for all). Each verdict follows the rule beside it; the runs behind it are in the table "
-             "at the end with the command that flies each alone (run in this directory: the configuration file "
-             f"{MASS_ESTIMATE_CONFIG} is here).")
+             "at the end with the command that flies each alone (run in this directory: the configuration files "
+             "the commands name are here).")
     rows = [["section", "the thesis says", "our figures", "verdict", "why", "figure"]]
     rows += [[c.section, c.claim, c.figures or "-", f"**{c.verdict}**", c.why, c.figure if c.figure in figs else "-"]
              for c in found]
@@ -664,8 +694,8 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
             f"</table><h2>Figures</h2>{images}<h2>Replays in 3D</h2><ul>"
             + "".join(f"<li><a href='{name}'>{name}</a>: <code>{_esc(run.command())}</code></li>" for run, name in replays)
             + f"</ul><h2>Every run</h2><table>{runs_html}</table></body></html>")
-    config = f"[controller.feedback_lin]\nmass_tau_s = {MASS_ESTIMATE_TAU_S!r}\n".encode()
-    for name, data in [*figs.items(), (MASS_ESTIMATE_CONFIG, config), ("report.md", "\n".join(md).encode()),
+    configs = {c[0]: c[1].encode() for c in (run.config_file(_MODEL) for run in flown) if c is not None}
+    for name, data in [*figs.items(), *configs.items(), ("report.md", "\n".join(md).encode()),
                        ("report.html", html.encode())]:
         fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.")
         with os.fdopen(fd, "wb") as f:
@@ -723,12 +753,10 @@ def run_command(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         print(f"sitl reproduce: --out {out} is a file, not a directory", file=sys.stderr)
         return 2
-    from flightstack.params import VehicleParams
-
     runs = studies(args.quick)
     print(f"sitl reproduce: {len(runs)} flights on {args.jobs} worker(s) ...", file=sys.stderr, flush=True)
     t0 = time.monotonic()
-    flown = fly_all(runs, VehicleParams(), args.jobs, _progress_printer())
+    flown = fly_all(runs, _MODEL, args.jobs, _progress_printer())
     from ground_station.replay import ReplayOutputError
 
     try:

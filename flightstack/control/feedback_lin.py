@@ -126,6 +126,11 @@ class FeedbackLinearization(Controller):
     guard); default 10 % of the weight. ``mass_tau_s`` [s] > 0 switches the online mass
     estimate from the accelerometer on, with that filter time constant (module
     docstring); None (default): off, the model's mass throughout (docs/errata.md item 10).
+    ``plant_mass_kg`` [kg]: a study option, not a weight: the plant's true mass told to the controller (its
+    estimates carry it), so that the acceleration and jerk in e are the plant's own up to the rotors' lag, as
+    the thesis's simulation fed them (appendix A.3.1; the true angular acceleration of A.3.2 is not fed here).
+    It excludes ``mass_tau_s``; ``sitl reproduce`` flies it to show where the thesis's end-point result
+    comes from.
 
     With the default, a mass error (plant heavier than the model) is not seen by the
     model's e_xi'', so at rest the loop settles where K's position and acceleration
@@ -138,7 +143,7 @@ class FeedbackLinearization(Controller):
     name = "feedback_lin"
 
     def __init__(self, params: VehicleParams, rate_hz: float, *, q=DEFAULT_Q, r=DEFAULT_R,
-                 f_min: float | None = None, mass_tau_s: float | None = None):
+                 f_min: float | None = None, mass_tau_s: float | None = None, plant_mass_kg: float | None = None):
         super().__init__(params, rate_hz)
         q, r = np.asarray(q, float), np.asarray(r, float)
         if q.shape != (N_ERROR,) or r.shape != (4,):
@@ -155,6 +160,12 @@ class FeedbackLinearization(Controller):
             raise ValueError(f"mass_tau_s must be a positive time [s] or None, got {mass_tau_s!r}")
         self.mass_tau_s = mass_tau_s
         """time constant of the online mass estimate [s], None when it is off"""
+        if plant_mass_kg is not None and not (math.isfinite(plant_mass_kg) and plant_mass_kg > 0):
+            raise ValueError(f"plant_mass_kg must be a positive mass [kg] or None, got {plant_mass_kg!r}")
+        if plant_mass_kg is not None and mass_tau_s is not None:
+            raise ValueError("plant_mass_kg and mass_tau_s exclude each other: the mass is known or estimated")
+        self.plant_mass_kg = plant_mass_kg
+        """the plant's mass when a study tells it (``plant_mass_kg``), None otherwise"""
         self.inertia = params.inertia_kg_m2
         self.reset(None)
 
@@ -169,7 +180,8 @@ class FeedbackLinearization(Controller):
 
     def estimator(self) -> DirectEstimator:
         """The measurement read directly; with ``mass_tau_s`` the online mass estimate, skipped below ``f_min``."""
-        return DirectEstimator(self.params, self.period_s, mass_tau_s=self.mass_tau_s, min_thrust_n=self.f_min)
+        return DirectEstimator(self.params, self.period_s, mass_tau_s=self.mass_tau_s, min_thrust_n=self.f_min,
+                               known_mass_kg=self.plant_mass_kg)
 
     def steady_offset(self, holding_thrust_n: float, delay_compensation: bool = True) -> float:
         """Settled e_z [m] with the model's mass when ``holding_thrust_n`` holds the vehicle at rest (level)."""

@@ -13,6 +13,9 @@ sample (the mixer's output the pipeline reported, ``applied``), f_z / F is a sam
 model's mass, it is the ``mass_kg`` of every estimate, which the predictor and a controller
 that reads it use in place of the model's. Samples are skipped while the held thrust is
 below ``min_thrust_n`` (rotors stopped, free fall), where f_z / F says nothing.
+
+**A known mass** (``known_mass_kg``): every estimate carries that mass instead, for a study that
+tells the controller the plant's (``FeedbackLinearization``'s ``plant_mass_kg``).
 """
 
 from __future__ import annotations
@@ -44,10 +47,16 @@ class DirectEstimator(Estimator):
     estimate (module docstring) from ``period_s``'s samples, skipped below ``min_thrust_n`` [N]."""
 
     def __init__(self, params: VehicleParams, period_s: float, *, mass_tau_s: float | None = None,
-                 min_thrust_n: float = 0.0):
+                 min_thrust_n: float = 0.0, known_mass_kg: float | None = None):
         super().__init__(params)
         if mass_tau_s is not None and not (math.isfinite(mass_tau_s) and mass_tau_s > 0):
             raise ValueError(f"mass_tau_s must be a positive time [s] or None, got {mass_tau_s!r}")
+        if known_mass_kg is not None and not (math.isfinite(known_mass_kg) and known_mass_kg > 0):
+            raise ValueError(f"known_mass_kg must be a positive mass [kg] or None, got {known_mass_kg!r}")
+        if known_mass_kg is not None and mass_tau_s is not None:
+            raise ValueError("a known mass and an online mass estimate exclude each other")
+        self.known_mass_kg = known_mass_kg
+        """the mass every estimate carries when it is known (a study's), None otherwise"""
         self.mass_gain = None if mass_tau_s is None else 1.0 - math.exp(-period_s / mass_tau_s)
         """low-pass gain per sample of the online mass estimate, None when it is off"""
         self.min_thrust_n = float(min_thrust_n)
@@ -70,6 +79,9 @@ class DirectEstimator(Estimator):
 
     def estimate(self, measurement: SensorData) -> State:
         state = state_from_measurement(measurement)
+        if self.known_mass_kg is not None:
+            return State(state.time_usec, state.pos, state.vel, state.euler, state.euler_rate, state.body_rate,
+                         self.known_mass_kg)
         if self.mass_gain is None:
             return state
         held = self._held.at(measurement.time_usec - 1)[0]  # the thrust held just before the sample (integer us)

@@ -246,8 +246,11 @@ SECTION_SETTINGS = MappingProxyType({
 EXCLUDED_FIELDS = MappingProxyType({LoopSettings: ("origin_lat_deg", "origin_lon_deg", "origin_alt_m",
                                                    "startup_timeout_s")})
 """settings fields that are not parameters (see the module docstring)"""
-EXCLUDED_KEYWORDS = MappingProxyType({"lqg": ("noise", "process_noise")})
-"""controller keywords that are not parameters (objects, not weights)"""
+OPTION_KEYWORDS = MappingProxyType({"feedback_lin": ("plant_mass_kg",)})
+"""controller keywords that are study options, not weights: a configuration file's ``[controller.NAME]`` table may
+set them (``sitl run``), the vehicle's parameters do not carry them"""
+EXCLUDED_KEYWORDS = MappingProxyType({"lqg": ("noise", "process_noise"), **OPTION_KEYWORDS})
+"""controller keywords that are not parameters (objects, and the study options)"""
 
 Number = int | float
 

@@ -317,3 +317,21 @@ def test_delay_compensation_lowers_the_error_on_the_fast_spiral(flights):
     off = run_closed_loop("feedback_lin", flights["spiral6"], P, delay_compensation=False).summary()
     assert on["completed"] and off["completed"], (on["reason"], off["reason"])
     assert off["rmse_m"] > 2.0 * on["rmse_m"], (on, off)
+
+
+def test_heavier_vehicle_holds_the_end_point_when_told_the_plants_mass(flights):
+    """The thesis's set-up (appendix A.3.1: the plant's own xi'' and xi''' fed back): told the true mass, its
+    acceleration and jerk are the plant's up to the rotors' lag, e_xi'' is zero at rest, and the two thrust
+    integrators hold the end point, where the model's mass leaves it 0.64 m low (the test above)."""
+    r = run_closed_loop("feedback_lin", flights["spiral4"], P, mass_scale=1.5, inertia_scale=1.5,
+                        noise=SensorNoise.off(), weights={"plant_mass_kg": 1.5 * P.mass_kg})
+    s = r.summary()
+    assert s["completed"], s["reason"]
+    assert s["final_error_m"] <= 0.001, s
+    controller = FeedbackLinearization(P, RATE_HZ, plant_mass_kg=0.7)
+    m = SensorData(0, np.zeros(3), np.array([0.0, 0.0, P.gravity_m_s2]), np.zeros(3), np.zeros(3),
+                   quat_from_euler(np.zeros(3)), np.zeros(3))
+    assert controller.estimator().estimate(m).mass_kg == 0.7  # every estimate carries it
+    for bad in ({"plant_mass_kg": -1.0}, {"plant_mass_kg": 0.7, "mass_tau_s": 1.0}):
+        with pytest.raises(ValueError, match="plant_mass_kg"):
+            FeedbackLinearization(P, RATE_HZ, **bad)

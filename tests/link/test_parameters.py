@@ -113,7 +113,8 @@ def test_a_new_field_without_a_parameter_is_caught(table):
 
 @pytest.mark.timeout(60)
 def test_every_controller_keyword_is_covered_element_by_element(table):
-    assert table_module.EXCLUDED_KEYWORDS == {"lqg": ("noise", "process_noise")}
+    assert table_module.EXCLUDED_KEYWORDS == {"lqg": ("noise", "process_noise"), "feedback_lin": ("plant_mass_kg",)}
+    assert table_module.OPTION_KEYWORDS == {"feedback_lin": ("plant_mass_kg",)}  # study options, in config files
     for controller in CONTROLLERS:
         mine = [p for p in table if p.section == "weights" and p.controller == controller]
         keywords = controller_keywords(controller)

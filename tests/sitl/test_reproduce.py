@@ -98,6 +98,22 @@ def test_every_run_prints_the_sitl_run_command_that_flies_it():
         "sitl run --controller successive --scenario linear63 --planner linear --time 25 --noise off")
 
 
+def test_a_run_with_weights_names_a_configuration_file_that_sitl_run_reads(tmp_path):
+    """Feedback linearization told the plant's mass: the command names a file the report writes, and that file
+    gives the controller exactly the run's weights."""
+    from flightstack.config import load_config
+    from flightstack.params import VehicleParams
+
+    p = VehicleParams()
+    run = Run("feedback_lin", "spiral4", "thesis", mass_scale=1.5, fl_mass="plant")
+    name, text = run.config_file(p)
+    assert run.command().endswith(f"--mass-scale 1.5 --config {name}")
+    (tmp_path / name).write_text(text)
+    assert load_config(tmp_path / name).weights("feedback_lin") == run.weights(p) == {"plant_mass_kg": 1.5 * p.mass_kg}
+    assert Run("feedback_lin", "spiral4", "thesis", fl_mass="estimate").weights(p) == {"mass_tau_s": 1.0}
+    assert Run("successive", "spiral4").config_file(p) is None
+
+
 def test_the_quick_report_end_to_end(tmp_path):
     """``sitl reproduce --quick``: a progress display, every claim in the report with a verdict, figures embedded."""
     out = tmp_path / "report"
