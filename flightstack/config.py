@@ -180,9 +180,12 @@ def _controller_weights(tables: dict[str, Any], vehicle: VehicleParams, rate_hz:
             text = isinstance(known[key], str)
             if isinstance(value, list):
                 value = tuple(value)
-            items = value if isinstance(value, tuple) else (value,)
-            if text != isinstance(value, str) or not text and not all(
-                    isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+            if text:
+                ok = isinstance(value, str)
+            else:
+                ok = all(isinstance(v, int | float) and not isinstance(v, bool)
+                         for v in (value if isinstance(value, tuple) else (value,)))
+            if not ok:
                 raise ParamError(f"must be {'a string' if text else 'a number or an array of numbers'}, got {value!r}",
                                  field_name=f"{where}.{key}", path=path)
             weights[key] = value

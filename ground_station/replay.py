@@ -31,16 +31,17 @@ import json
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from flightstack.atomic_file import write_atomically
 from flightstack.link.modes import vehicle_mode
 from flightstack.model.frames import rotation_from_mavlink_rpy
 from flightstack.params import VehicleParams
 from ground_station.telemetry import FlightLog
+from sitl.layout import rotor_geometry
 
 __all__ = ["DEFAULT_FPS", "SPEEDS", "ReplayData", "ReplayOutputError", "TruthLog", "TruthLogError", "body_shape",
            "drawing_scale", "nearest_frame", "play_from_fragment", "read_truth", "replay_data", "replay_html",
@@ -82,12 +83,12 @@ class TruthLogError(ValueError):
 def body_shape(arm_length_m: float, scale: float = 1.0) -> dict[str, np.ndarray]:
     """The vehicle's drawing in body FLU [m], ``scale`` times its size: (P, 3) arrays, NaN rows between strokes.
 
-    ``hubs``: the four rotor axes in rotor order (``docs/frames.md``); ``arms``: rotor 1 to rotor 2, and
-    the centre to rotor 4; ``nose``: the centre to rotor 3 (+x, forward); ``rotors``: each rotor's disc as a
+    ``hubs``: the four rotor axes in rotor order (the plant's, ``sitl/layout.rotor_geometry``; ``docs/frames.md``);
+    ``arms``: rotor 1 to rotor 2, and the centre to rotor 4; ``nose``: the centre to rotor 3 (+x, forward); ``rotors``: each rotor's disc as a
     circle in the body's x-y plane, radius ``ROTOR_RADIUS_OF_ARM`` l.
     """
     arm = arm_length_m * scale
-    hubs = np.array([[0.0, -arm, 0.0], [0.0, arm, 0.0], [arm, 0.0, 0.0], [-arm, 0.0, 0.0]])
+    hubs = rotor_geometry(replace(VehicleParams(), arm_length_m=arm))[0]  # the plant's layout, rotor order
     gap = np.full((1, 3), np.nan)
     centre = np.zeros((1, 3))
     a = np.linspace(0.0, 2.0 * math.pi, ROTOR_CIRCLE_POINTS + 1)
@@ -125,12 +126,7 @@ def nearest_frame(frame_time_s, t: float) -> int:
         raise ValueError("no frames")
     if not math.isfinite(t):
         return 0
-    hi = int(np.searchsorted(times, t, side="left"))
-    if hi >= times.size:
-        return times.size - 1
-    if hi > 0 and t - times[hi - 1] <= times[hi] - t:
-        return hi - 1
-    return hi
+    return int(_nearest_indices(times, np.array([float(t)]))[0])
 
 
 def time_from_fragment(fragment: str) -> float | None:
@@ -529,24 +525,10 @@ def write_replay(log: FlightLog, out: str | os.PathLike, truth: TruthLog | None 
     out = Path(out)
     _check_output(out)
     page = replay_html(replay_data(log, truth, fps=fps, title=title or out.stem)).encode("utf-8")
-    fd, tmp = None, None
     try:
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
-            fd = None
-            fh.write(page)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # as open() would make it, not mkstemp's 0600
-        os.replace(tmp, out)
-        tmp = None
+        write_atomically(out, page)
     except OSError as exc:
         raise ReplayOutputError(f"cannot write the page {out}: {exc.strerror or exc}") from exc
-    finally:
-        if fd is not None:
-            os.close(fd)
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
     return out
 
 

@@ -13,8 +13,9 @@ three noise set-ups: ``off``, ``thesis`` (noise on the LQG's measurements only, 
 two controllers were given the true state) and ``equal`` (the same noise for all); mass +10..50 % and mass plus
 inertia +10..50 % in 10 % steps on the spiral at 4 m/s (thesis noise set-up); delay compensation on and off;
 feedback linearization with its optional online mass estimate, and told the plant's mass (the acceleration and jerk
-it feeds back then the plant's own, as the thesis's appendix A.3 fed them). Every row of the report comes with the ``sitl run``
-command that flies it alone (where ``sitl run`` can express it).
+it feeds back then the plant's own, as the thesis's appendix A.3 fed them). Every row of the report comes with the
+``sitl run`` command that flies it alone (a configuration file beside the report where the run sets a
+controller's weights).
 
 The module is pure computation and file writing; :func:`main` is the command line.
 """
@@ -23,21 +24,23 @@ from __future__ import annotations
 
 import argparse
 import base64
+import contextlib
 import dataclasses
 import io
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from html import escape
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
+from flightstack.atomic_file import write_atomically
 from flightstack.estimation.noise import SensorNoise
 from flightstack.params import VehicleParams
 
@@ -102,20 +105,25 @@ class Run:
         return f"{self.controller}_{self.fl_mass}_mass{scale}.toml", "\n".join(lines) + "\n"
 
     @property
+    def path_spline(self) -> str:
+        """The spline of this run's path: ``spline`` for the spline planner's flights, "" for the others."""
+        return self.spline if FLIGHTS[self.flight][1] == "spline" else ""
+
+    @property
     def noisy(self) -> bool:
         return self.noise == "equal" or (self.noise == "thesis" and self.controller == "lqg")
 
     def key(self) -> tuple:
         """What the flight depends on (the noise set-up resolved for this controller): equal keys, one flight."""
-        return (self.controller, self.flight, self.noisy, self.spline if FLIGHTS[self.flight][1] == "spline" else "",
-                self.mass_scale, self.inertia_scale, self.delay_comp, self.fl_mass)
+        return (self.controller, self.flight, self.noisy, self.path_spline, self.mass_scale, self.inertia_scale,
+                self.delay_comp, self.fl_mass)
 
     def command(self) -> str:
         """The ``sitl run`` command that flies this run alone."""
         scenario, planner, request = FLIGHTS[self.flight]
         words = ["sitl run", f"--controller {self.controller}", f"--scenario {scenario}", f"--planner {planner}"]
         words += [f"--time {request['time_s']:g}" if "time_s" in request else f"--speed {request['speed_m_s']:g}"]
-        if planner == "spline" and self.spline != "quintic":
+        if self.path_spline not in ("", "quintic"):
             words.append(f"--spline {self.spline}")
         words.append(f"--noise {'on' if self.noisy else 'off'}")
         if self.mass_scale != 1.0:
@@ -161,10 +169,10 @@ def plan_flights(runs: Iterable[Run], params) -> dict[tuple[str, str], object]:
     plans = {}
     for run in runs:
         scenario, planner, request = FLIGHTS[run.flight]
-        spline = run.spline if planner == "spline" else ""
-        if (run.flight, spline) not in plans:
+        if (run.flight, run.path_spline) not in plans:
             positions = load_scenario(scenario)[1].positions
-            plans[run.flight, spline] = plan(planner, positions, params, cubic=spline == "cubic", **request).trajectory
+            plans[run.flight, run.path_spline] = plan(planner, positions, params, cubic=run.path_spline == "cubic",
+                                                      **request).trajectory
     return plans
 
 
@@ -175,7 +183,7 @@ def metrics(time_s: np.ndarray, pos: np.ndarray, ref: np.ndarray, ref_speed: np.
     final error (and its signed z part), rotor saturation by phase and the roughness of the rotor commands (the RMS
     of their second difference [rad/s], which a smooth command keeps near zero and noise raises)."""
     err = pos - ref
-    norm = np.linalg.norm(err, axis=1)
+    norm, horizontal = np.linalg.norm(err, axis=1), np.linalg.norm(err[:, :2], axis=1)
     on_path = time_s <= duration_s
     cruise = on_path & (ref_speed >= CRUISE_SPEED_FRACTION * ref_speed[on_path].max())
     ramps = on_path & ~cruise
@@ -189,8 +197,8 @@ def metrics(time_s: np.ndarray, pos: np.ndarray, ref: np.ndarray, ref_speed: np.
 
     second = np.diff(rotor_cmd, n=2, axis=0)
     return {
-        "rmse_m": rms(norm), "rmse_xy_m": rms(np.linalg.norm(err[:, :2], axis=1)), "rmse_z_m": rms(err[:, 2]),
-        "max_error_m": float(norm.max()), "max_xy_m": float(np.linalg.norm(err[:, :2], axis=1).max()),
+        "rmse_m": rms(norm), "rmse_xy_m": rms(horizontal), "rmse_z_m": rms(err[:, 2]),
+        "max_error_m": float(norm.max()), "max_xy_m": float(horizontal.max()),
         "max_z_m": float(np.abs(err[:, 2]).max()),
         "rmse_cruise_m": rms(norm, cruise), "rmse_ramps_m": rms(norm, ramps), "rmse_hold_m": rms(norm, ~on_path),
         "final_error_m": float(norm[-1]), "final_z_m": float(err[-1, 2]),
@@ -229,21 +237,15 @@ def _fly_task(run: Run, trajectory, params) -> tuple[Run, dict]:
 def fly_all(runs: list[Run], params, jobs: int, progress: Callable[[int, int, float], None] | None = None) -> dict:
     """Every run on ``jobs`` worker processes (1: in this process): Run -> its figures."""
     plans = plan_flights(runs, params)
-
-    def trajectory(run):
-        return plans[run.flight, run.spline if FLIGHTS[run.flight][1] == "spline" else ""]
-
+    tasks = [(run, plans[run.flight, run.path_spline], params) for run in runs]
     results, t0 = {}, time.monotonic()
-    if jobs <= 1:
-        for run in runs:
-            results[run] = _fly_task(run, trajectory(run), params)[1]
-            if progress:
-                progress(len(results), len(runs), time.monotonic() - t0)
-        return results
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_fly_task, run, trajectory(run), params) for run in runs]
-        for future in as_completed(futures):
-            run, figures = future.result()
+    with contextlib.ExitStack() as stack:
+        if jobs <= 1:
+            done = (_fly_task(*task) for task in tasks)
+        else:
+            pool = stack.enter_context(ProcessPoolExecutor(max_workers=jobs))
+            done = (future.result() for future in as_completed([pool.submit(_fly_task, *task) for task in tasks]))
+        for run, figures in done:
             results[run] = figures
             if progress:
                 progress(len(results), len(runs), time.monotonic() - t0)
@@ -264,8 +266,6 @@ class Claim:
     """the rule the verdict follows, and what it means"""
     figure: str
     """the file name of the figure that shows it ('' if none)"""
-    runs: tuple[Run, ...] = ()
-    """the runs it rests on (their commands go in the report)"""
 
 
 class Results:
@@ -300,11 +300,11 @@ def _claim(section, text, figure, needed: list[Run], results: Results, judge) ->
     if any(f is None for f in figures):
         missing = [run.command() for run, f in zip(needed, figures, strict=True) if f is None]
         return Claim(section, text, "", "not run", f"needs {len(missing)} run(s) not in this report (e.g. "
-                     f"`{missing[0]}`), or one did not complete", figure, tuple(needed))
+                     f"`{missing[0]}`), or one did not complete", figure)
     judged = judge(*figures)
     if judged.verdict not in VERDICTS:
         raise ValueError(f"verdict {judged.verdict!r} is not one of {VERDICTS}")
-    return Claim(section, text, judged.figures, judged.verdict, "rule: " + judged.rule, figure, tuple(needed))
+    return Claim(section, text, judged.figures, judged.verdict, "rule: " + judged.rule, figure)
 
 
 def _each(names, figures, key: str, fmt: Callable[[float], str] = _mm) -> str:
@@ -488,8 +488,8 @@ def claims(results: Results) -> list[Claim]:
           dataclasses.replace(mass["feedback_lin"], fl_mass="plant")], fl_holds),
         ("4.1.3", "Feedback linearization is the most sensitive to the mass error while accelerating",
          "robustness.png", list(mass.values()), fl_sensitive),
-        *[("4.1.4", (f"{label}: the inertia error barely changes the tracking (the differences are at the start and the "
-           "end)"), "robustness.png", [mass[c], both[c]], inertia_barely)
+        *[("4.1.4", (f"{label}: the inertia error barely changes the tracking (the differences are at the start and "
+                     "the end)"), "robustness.png", [mass[c], both[c]], inertia_barely)
           for c, label in (("successive", "Successive"), ("lqg", "The LQG"))],
         ("4.1.4", "Feedback linearization is heavily affected by the inertia error", "robustness.png",
          [mass["feedback_lin"], both["feedback_lin"]], fl_inertia),
@@ -534,7 +534,7 @@ def _figures(results: Results) -> dict[str, bytes]:
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
         save("linear63_errors.png", fig)
-    rot = traces([Run(c, "linear63_25", n) for c in THESIS_CONTROLLERS for n in ("thesis",)])
+    rot = traces([Run(c, "linear63_25", "thesis") for c in THESIS_CONTROLLERS])
     if rot:
         fig, axes = plt.subplots(len(rot), 1, figsize=(9, 2.2 * len(rot)), sharex=True)
         for ax, (run, f) in zip(np.atleast_1d(axes), rot, strict=True):
@@ -587,7 +587,8 @@ def _figures(results: Results) -> dict[str, bytes]:
             ax.plot(f["trace_t"], np.linalg.norm(f["trace_err"], axis=1) * 1000, lw=0.8,
                     ls="-" if run.delay_comp else ":", label=f"{run.controller}, compensation "
                     f"{'on' if run.delay_comp else 'off'}")
-        ax.set(xlabel="t [s]", ylabel="|error| [mm]", title="spiral 6 m/s, equal noise: the one-step delay compensation")
+        ax.set(xlabel="t [s]", ylabel="|error| [mm]",
+               title="spiral 6 m/s, equal noise: the one-step delay compensation")
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
         save("delay.png", fig)
@@ -642,8 +643,7 @@ def _runs_table(results: Results) -> list[list[str]]:
             if done else ["-"] * 5
         sat = f"{np.nanmean([f['saturation_ramps'], f['saturation_cruise']]):.1%}" if done else "-"
         rows.append([run.controller + ("" if run.fl_mass == "model" else f" ({run.fl_mass}'s mass)"), run.flight,
-                     run.noise,
-                     run.spline if FLIGHTS[run.flight][1] == "spline" else "", f"{run.mass_scale:g}",
+                     run.noise, run.path_spline, f"{run.mass_scale:g}",
                      f"{run.inertia_scale:g}", "on" if run.delay_comp else "off", *nums, sat,
                      "yes" if done else f"no: {f.get('reason', '')}", f"`{run.command()}`"])
     return rows
@@ -675,33 +675,30 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
     if replays:
         md += ["", "## Replays in 3D", "", "Open in a browser (self-contained; `#t=12.5` opens at 12.5 s):", ""]
         md += [f"* [{name}]({name}): `{run.command()}`" for run, name in replays]
-    md += ["", "## Every run", "", _table(_runs_table(results)), ""]
+    run_rows = _runs_table(results)
+    md += ["", "## Every run", "", _table(run_rows), ""]
     html_rows = "".join(
-        f"<tr><td>{c.section}</td><td>{_esc(c.claim)}</td><td>{_esc(c.figures or '-')}</td>"
-        f"<td class='{c.verdict.replace(' ', '-')}'>{c.verdict}</td><td>{_esc(c.why)}</td>"
+        f"<tr><td>{c.section}</td><td>{_text(c.claim)}</td><td>{_text(c.figures or '-')}</td>"
+        f"<td class='{c.verdict.replace(' ', '-')}'>{c.verdict}</td><td>{_text(c.why)}</td>"
         f"<td>{f'<a href=#{c.figure}>{c.figure}</a>' if c.figure in figs else '-'}</td></tr>" for c in found)
     images = "".join(f"<h3 id='{name}'>{name}</h3><img alt='{name}' src='data:image/png;base64,"
                      f"{base64.b64encode(data).decode('ascii')}'>" for name, data in figs.items())
-    run_rows = _runs_table(results)
     runs_html = "<tr>" + "".join(f"<th>{h}</th>" for h in run_rows[0]) + "</tr>" + "".join(
-        "<tr>" + "".join(f"<td>{_esc(cell.strip('`'))}</td>" for cell in row) + "</tr>" for row in run_rows[1:])
-    html = (f"<!doctype html><html><head><meta charset='utf-8'><title>Chapter 4, claim by claim</title><style>"
+        "<tr>" + "".join(f"<td>{_text(cell.strip('`'))}</td>" for cell in row) + "</tr>" for row in run_rows[1:])
+    page = (f"<!doctype html><html><head><meta charset='utf-8'><title>Chapter 4, claim by claim</title><style>"
             "body{font-family:sans-serif;max-width:1400px;margin:1em auto}table{border-collapse:collapse}"
             "td,th{border:1px solid #ccc;padding:4px;font-size:13px;vertical-align:top}.reproduced{background:#d9f2d9}"
             ".refuted{background:#f6d5d5}.differs{background:#fbeecb}.not-run{background:#eee}img{max-width:100%}"
-            f"</style></head><body><h1>Chapter 4, claim by claim</h1><p>{_esc(intro)}</p><table><tr><th>section</th>"
+            f"</style></head><body><h1>Chapter 4, claim by claim</h1><p>{_text(intro)}</p><table><tr><th>section</th>"
             f"<th>the thesis says</th><th>our figures</th><th>verdict</th><th>why</th><th>figure</th></tr>{html_rows}"
             f"</table><h2>Figures</h2>{images}<h2>Replays in 3D</h2><ul>"
-            + "".join(f"<li><a href='{name}'>{name}</a>: <code>{_esc(run.command())}</code></li>" for run, name in replays)
+            + "".join(f"<li><a href='{name}'>{name}</a>: <code>{_text(run.command())}</code></li>"
+                      for run, name in replays)
             + f"</ul><h2>Every run</h2><table>{runs_html}</table></body></html>")
     configs = {c[0]: c[1].encode() for c in (run.config_file(_MODEL) for run in flown) if c is not None}
     for name, data in [*figs.items(), *configs.items(), ("report.md", "\n".join(md).encode()),
-                       ("report.html", html.encode())]:
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp's are private; a report is for reading
-        os.replace(tmp, out_dir / name)
+                       ("report.html", page.encode())]:
+        write_atomically(out_dir / name, data)
     from ground_station.replay import write_replay
 
     for run, name in replays:
@@ -709,8 +706,9 @@ def write_report(out_dir: Path, flown: dict[Run, dict], *, quick: bool, wall_s: 
     return out_dir / "report.md", out_dir / "report.html"
 
 
-def _esc(text: str) -> str:
-    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+def _text(text: str) -> str:
+    """``text`` as HTML text (``&``, ``<``, ``>`` escaped; quotes stay, as they may in text)."""
+    return escape(text, quote=False)
 
 
 # --- the command line ---------------------------------------------------------------------------------------------

@@ -118,6 +118,18 @@ translational chain gets (continuous-time) poles -3.2 +- 5.6j and -4.8 +- 1.1j r
 DEFAULT_R = (1.0, 1.0, 1.0, 1.0)
 """weights on v = (snap [s^8/m^2] per axis, yaw acceleration [s^4/rad^2])"""
 
+def _thrust_state_element(index: int, doc: str) -> property:
+    """A float property reading and writing element ``index`` of the controller's ``_thrust_state`` (F, F_dot)."""
+
+    def get(self) -> float:
+        return float(self._thrust_state[index])
+
+    def set_(self, value: float) -> None:
+        self._thrust_state[index] = value
+
+    return property(get, set_, doc=doc)
+
+
 class FeedbackLinearization(Controller):
     """Feedback linearization with dynamic extension (module docstring).
 
@@ -213,23 +225,9 @@ class FeedbackLinearization(Controller):
         self.last_v, self.last_u = v, u
         return mean, torque
 
-    @property
-    def thrust_n(self) -> float:
-        """F [N], controller state: the thrust at the start of the period being commanded"""
-        return float(self._thrust_state[0])
-
-    @thrust_n.setter
-    def thrust_n(self, value: float) -> None:
-        self._thrust_state[0] = value
-
-    @property
-    def thrust_rate_n_s(self) -> float:
-        """F_dot [N/s], controller state"""
-        return float(self._thrust_state[1])
-
-    @thrust_rate_n_s.setter
-    def thrust_rate_n_s(self, value: float) -> None:
-        self._thrust_state[1] = value
+    thrust_n = _thrust_state_element(0, "F [N], controller state: the thrust at the start of the period being "
+                                        "commanded")
+    thrust_rate_n_s = _thrust_state_element(1, "F_dot [N/s], controller state")
 
 
 def _mass(controller: Controller, state: State) -> float:

@@ -21,7 +21,7 @@ start: a typo stays there for its author to see.
 
 **Writing never happens in a tick.** :func:`saved_toml` makes the bytes (pure), :class:`Autosave`
 says when the store has changed since (pure), and :class:`SaveWriter` writes them on a thread of
-its own, atomically (:func:`write_atomically`: a temporary file in the same directory, fsync,
+its own, atomically (``flightstack.atomic_file.write_atomically``: a temporary file in the same directory, fsync,
 ``os.replace``), so that a crash leaves the old file or the new one, never half of one.
 
 **MAV_CMD_PREFLIGHT_STORAGE** (common.xml: "Request storage of different parameter values and
@@ -45,10 +45,7 @@ Each returns a :class:`StorageAnswer`: the MAV_RESULT, the PARAM_VALUEs of the v
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import tempfile
 import threading
 import tomllib
 from collections.abc import Callable, Mapping
@@ -57,6 +54,7 @@ from typing import Any, NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flightstack.atomic_file import write_atomically
 from flightstack.link.parameter_table import INT32, Number
 from flightstack.link.parameters import Allow, ParameterServer, ParameterStore, SetResult
 
@@ -269,29 +267,6 @@ def read_saved(path: Path | None) -> tuple[bytes | None, str]:
         return None, ""
     except OSError as exc:
         return None, f"{path}: not read: {exc}"
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Replace ``path`` by a file holding ``data``: written to a temporary file beside it, flushed to the disk, then
-    renamed over it (``os.replace``, atomic on POSIX and Windows) and the directory synced. Raises OSError."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    if hasattr(os, "O_DIRECTORY"):  # the rename itself survives a power loss
-        dir_fd = os.open(path.parent, os.O_DIRECTORY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
 
 
 class SaveWriter:
