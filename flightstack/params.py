@@ -142,14 +142,27 @@ class VehicleParams:
     def to_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def scaled(self, *, mass: float = 1.0, inertia: float = 1.0) -> VehicleParams:
-        """A copy with mass and body inertia multiplied (robustness studies)."""
+    def scaled(self, *, mass: float = 1.0, inertia: float = 1.0, thrust: float = 1.0,
+               rotor_time: float = 1.0) -> VehicleParams:
+        """A copy with mass, body inertia and the rotor thrust constant k multiplied, and the rotors' dynamics
+        ``rotor_time`` times slower (robustness studies: the truth plant of a model error).
+
+        ``rotor_time`` multiplies J_act and divides the ESC gain k_c: then J_act w' = T_mot - b w^2 with
+        T_mot = sat(b w_r^2 + J_act k_c (w_r - w)) keeps its torques and w_max = sqrt(T_max / b), and every
+        rotor transient takes ``rotor_time`` times as long (the time constant 1 / (2 b w / J_act + k_c) at
+        any speed, the saturated acceleration T_max / J_act)."""
+        for name, value in (("mass", mass), ("inertia", inertia), ("thrust", thrust), ("rotor_time", rotor_time)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"VehicleParams.scaled: {name} must be a positive number, got {value!r}")
         return dataclasses.replace(
             self,
             mass_kg=self.mass_kg * mass,
             inertia_xx_kg_m2=self.inertia_xx_kg_m2 * inertia,
             inertia_yy_kg_m2=self.inertia_yy_kg_m2 * inertia,
             inertia_zz_kg_m2=self.inertia_zz_kg_m2 * inertia,
+            thrust_coeff_n_s2=self.thrust_coeff_n_s2 * thrust,
+            rotor_inertia_kg_m2=self.rotor_inertia_kg_m2 * rotor_time,
+            esc_gain_1_s=self.esc_gain_1_s / rotor_time,
         )
 
 

@@ -16,6 +16,7 @@ values. Control counts as lost (``completed`` False) when the position error exc
 
 from __future__ import annotations
 
+import collections
 import math
 import time
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from flightstack.estimation.noise import SensorNoise
 from flightstack.link.hil import WireCodec
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory
+from sitl.environment import Environment
 from sitl.world import World
 
 LOST_ERROR_M = 5.0
@@ -92,23 +94,37 @@ def run_closed_loop(
     rate_hz: float = 250.0,
     mass_scale: float = 1.0,
     inertia_scale: float = 1.0,
+    thrust_scale: float = 1.0,
+    rotor_time_scale: float = 1.0,
+    env: Environment | None = None,
     noise: SensorNoise | None = None,
     delay_compensation: bool = True,
-    seed: int = 0,
+    delay_samples: int = 1,
+    seed: int | np.random.SeedSequence = 0,
     settle_s: float = 3.0,
     weights: dict | None = None,
     through_link: bool = False,
 ) -> RunResult:
     """Fly ``trajectory`` with the controller named ``controller`` (see ``registry``).
 
+    The plant's errors and wind (``mass_scale`` ... ``env``) and ``seed`` are ``World``'s. ``delay_samples``: the
+    command computed from the sample at t_k takes effect at t_{k + delay_samples} (1, the default, is the loop's
+    one sample of computation delay, which the delay compensation predicts over; 0 applies it at once, as a
+    continuous-time design assumes; until the first command arrives the actuators hold the hover trim).
+
     ``through_link``: pass every sample and command through the MAVLink HIL messages
     (encoded and decoded, no sockets), as the two-process stack does."""
+    if not (isinstance(delay_samples, int) and delay_samples >= 0):
+        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
     model = params if params is not None else VehicleParams()
     ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
     pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
     start = trajectory.sample(0.0)
     world = World(model, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
-                  noise=noise, seed=seed)
+                  thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
+    pending = collections.deque([world.held] * max(delay_samples - 1, 0))
+    """the commands to hold over the coming periods after the next one, oldest first (the hover trim until the
+    first answers take effect): each tick appends its answer and holds the oldest from the next period on"""
     plant = world.plant
     link = WireCodec(model.omega_max_rad_s, world.noise) if through_link else None
 
@@ -143,9 +159,12 @@ def run_closed_loop(
         command = pipeline.tick(m)
         step_us[k] = (time.perf_counter_ns() - c0) / 1e3
         answer = command.rotor_speed if link is None else link.actuators(command.rotor_speed, m.time_usec)
+        if delay_samples == 0:  # no delay: the answer acts over this very period
+            world.held = answer
+        pending.append(answer)
         rcmd[k] = world.held
         try:
-            world.advance(period_us, answer)
+            world.advance(period_us, pending.popleft())
         except (ValueError, FloatingPointError) as exc:
             completed, reason = False, f"plant: {exc}"
             break

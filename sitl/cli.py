@@ -11,6 +11,8 @@
                [--link-jitter MS] [--link-drop P] [--timing-log FILE.csv] [--json]
     sitl timing [--scenario NAME | --mission FILE] [--controller NAME] [--rate HZ] [--duration S] [--vehicle-clock C]
                 [--link-latency MS] [--link-jitter MS] [--link-drop P] [--seed N] [--json] [--plot FILE.png]
+    sitl reproduce [--out DIR] [--jobs N] [--quick]
+    sitl sweep SPEC.toml [--jobs N | --dask ADDRESS] [--out DIR] [--resume] [--run INDEX] | --example
     sitl demo [--scenario spiral] [--controller NAME] [--json]
 
 Exit status: 0 done (``run``: control kept), 1 control lost or the plan refused, 2 bad input.
@@ -451,6 +453,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     reproduce_arguments(p)
     p.set_defaults(func=reproduce)
+
+    p = sub.add_parser("sweep", help="Monte Carlo: fly the runs a spec draws (plant errors, wind, noise, delays) on "
+                       "every core or a dask cluster, and write a table and a report")
+    from sitl.sweep import add_arguments as sweep_arguments
+    from sitl.sweep import run_command as sweep
+
+    sweep_arguments(p)
+    p.set_defaults(func=sweep)
 
     p = sub.add_parser("demo", help="fly a scenario through both processes in lockstep and print the summary")
     p.add_argument("--scenario", default="spiral", help="spiral or linear63 (default spiral)")

@@ -43,6 +43,7 @@ import numpy as np
 from flightstack.atomic_file import write_atomically
 from flightstack.estimation.noise import SensorNoise
 from flightstack.params import VehicleParams
+from sitl.progress import ProgressLine
 
 THESIS_CONTROLLERS = ("successive", "lqg", "feedback_lin")
 CONTROLLERS = (*THESIS_CONTROLLERS, "geometric")
@@ -712,23 +713,6 @@ def _text(text: str) -> str:
 
 
 # --- the command line ---------------------------------------------------------------------------------------------
-def _progress_printer(stream=sys.stderr) -> Callable[[int, int, float], None]:
-    """A progress line: runs done of all, elapsed and estimated time left (redrawn in place on a terminal)."""
-    tty = stream.isatty()
-    last = [-1]
-
-    def show(done: int, total: int, elapsed_s: float) -> None:
-        left = elapsed_s / done * (total - done) if done else math.nan
-        bar = "#" * (30 * done // total) + "-" * (30 - 30 * done // total)
-        line = f"sitl reproduce: [{bar}] {done}/{total} flights, {elapsed_s:.0f} s, about {left:.0f} s left"
-        if tty:
-            print("\r" + line, end="\n" if done == total else "", file=stream, flush=True)
-        elif done == total or 10 * done // total > last[0]:
-            last[0] = 10 * done // total
-            print(line, file=stream, flush=True)
-    return show
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="sitl reproduce", description=__doc__.splitlines()[0])
     add_arguments(parser)
@@ -754,7 +738,7 @@ def run_command(args: argparse.Namespace) -> int:
     runs = studies(args.quick)
     print(f"sitl reproduce: {len(runs)} flights on {args.jobs} worker(s) ...", file=sys.stderr, flush=True)
     t0 = time.monotonic()
-    flown = fly_all(runs, _MODEL, args.jobs, _progress_printer())
+    flown = fly_all(runs, _MODEL, args.jobs, ProgressLine("sitl reproduce").show)
     from ground_station.replay import ReplayOutputError
 
     try:

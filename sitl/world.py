@@ -20,17 +20,24 @@ from flightstack.estimation.noise import SensorNoise
 from flightstack.messages import SensorData
 from flightstack.model.attitude import quat_from_euler
 from flightstack.params import VehicleParams
+from sitl.environment import Environment
 from sitl.plant import Plant
 from sitl.sensors import SensorModel
 
 
 class World:
+    """``mass_scale``, ``inertia_scale``, ``thrust_scale`` and ``rotor_time_scale`` make the truth plant differ
+    from the model ``params`` (``VehicleParams.scaled``); ``env`` adds drag and wind; ``seed`` (an integer or a
+    ``numpy.random.SeedSequence``) seeds the one generator of the plant's wind and the sensors' noise."""
+
     def __init__(self, params: VehicleParams, start_pos, start_yaw: float = 0.0, *, mass_scale: float = 1.0,
-                 inertia_scale: float = 1.0, noise: SensorNoise | None = None, seed: int = 0,
-                 airborne: bool = True):
-        self.truth = params.scaled(mass=mass_scale, inertia=inertia_scale)
+                 inertia_scale: float = 1.0, thrust_scale: float = 1.0, rotor_time_scale: float = 1.0,
+                 env: Environment | None = None, noise: SensorNoise | None = None,
+                 seed: int | np.random.SeedSequence = 0, airborne: bool = True):
+        self.truth = params.scaled(mass=mass_scale, inertia=inertia_scale, thrust=thrust_scale,
+                                   rotor_time=rotor_time_scale)
         rng = np.random.default_rng(seed)
-        self.plant = Plant(self.truth, rng=rng)
+        self.plant = Plant(self.truth, env, rng=rng)
         self.noise = noise if noise is not None else SensorNoise()
         self.sensors = SensorModel(self.noise, rng)
         rotors = self.truth.omega_hover_rad_s if airborne else 0.0

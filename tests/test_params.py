@@ -133,3 +133,21 @@ def test_cli_params_bad_config_exits_nonzero_with_field(tmp_path, capsys):
     assert cli.main(["params", "--config", str(f)]) == 2
     err = capsys.readouterr().err
     assert "mass_kg" in err and str(f) in err
+
+
+def test_scaled_makes_the_plant_of_a_model_error():
+    p = VehicleParams()
+    s = p.scaled(mass=1.3, inertia=0.8, thrust=0.9, rotor_time=2.5)
+    assert s.mass_kg == pytest.approx(1.3 * p.mass_kg) and s.inertia_zz_kg_m2 == pytest.approx(0.8 * p.inertia_zz_kg_m2)
+    # hover: 4 k w^2 = m g, so w_h scales with sqrt(mass / thrust)
+    assert s.omega_hover_rad_s == pytest.approx(p.omega_hover_rad_s * math.sqrt(1.3 / 0.9), rel=1e-12)
+    # the motor's limits are torques: w_max = sqrt(T_max / b) is kept, the thrust at it scales with k
+    assert s.omega_max_rad_s == pytest.approx(p.omega_max_rad_s, rel=1e-12)
+    assert s.f_max_n == pytest.approx(0.9 * p.f_max_n, rel=1e-12)
+    # the rotor's time constant 1 / (2 b w / J_act + k_c), at the same speed, is rotor_time times as long
+    only_rotor = p.scaled(rotor_time=2.5)
+    w = p.omega_hover_rad_s
+    tau = 1.0 / (2 * p.drag_coeff_nm_s2 * w / p.rotor_inertia_kg_m2 + p.esc_gain_1_s)
+    assert only_rotor.rotor_time_constant_hover_s == pytest.approx(2.5 * tau, rel=1e-12)
+    with pytest.raises(ValueError, match="thrust must be a positive number"):
+        p.scaled(thrust=0.0)

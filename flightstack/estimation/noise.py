@@ -30,3 +30,12 @@ class SensorNoise:
     @classmethod
     def off(cls) -> SensorNoise:
         return cls(**{f.name: 0.0 for f in fields(cls)})
+
+    def scaled(self, *, white: float = 1.0, bias: float = 1.0) -> SensorNoise:
+        """A copy with every white noise's standard deviation multiplied by ``white`` and the turn-on biases' by
+        ``bias`` (robustness studies: the sensors noisier than the filters were designed for)."""
+        for name, value in (("white", white), ("bias", bias)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"SensorNoise.scaled: {name} must be finite and >= 0, got {value!r}")
+        return SensorNoise(**{f.name: getattr(self, f.name) * (bias if "_bias_" in f.name else white)
+                              for f in fields(self)})

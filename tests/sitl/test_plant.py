@@ -175,3 +175,20 @@ def test_bad_environment_is_refused():
         Environment(drag_kg_s=(-1.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="wind_force_n"):
         Environment(wind_force_n=(math.nan, 0.0, 0.0))
+
+
+def test_slower_rotors_follow_the_same_transient_stretched_in_time():
+    """``rotor_time`` s: J_act s and k_c / s divide the motor's w' by s at every speed, so the rotor speed after a
+    command step at time s t equals the nominal one at t (the time-scaled solution of the same equation)."""
+    s = 3.0
+    nominal, slow = Plant(P), Plant(P.scaled(rotor_time=s))
+    start = [0.5 * P.omega_hover_rad_s] * 4
+    for plant in (nominal, slow):
+        plant.reset(pos=(0.0, 0.0, 50.0), rotor_speed=start)
+    cmd = np.full(4, 0.9 * P.omega_max_rad_s)  # a large step: the torque saturates at first
+    for _ in range(5):
+        nominal.step(cmd, 100)
+        for _ in range(3):
+            slow.step(cmd, 100)
+        assert slow.rotor_speed == pytest.approx(nominal.rotor_speed, rel=1e-9)
+    assert nominal.rotor_speed[0] > 0.8 * P.omega_max_rad_s  # the transient was under way

@@ -105,3 +105,15 @@ def test_the_compiled_sample_is_the_numpy_formula_bit_for_bit(noise):
                               (got.gyro, got.accel, got.pos, got.vel, got.quat, got.body_rate), want):
             assert np.array_equal(a, b), (k, name, a - b)
         assert model.rng.random() == reference.rng.random()
+
+
+def test_scaled_noise_multiplies_the_white_noises_and_the_biases_apart():
+    base = SensorNoise()
+    s = base.scaled(white=2.0, bias=0.5)
+    assert s.pos_std_m == 2 * base.pos_std_m and s.gyro_std_rad_s == 2 * base.gyro_std_rad_s
+    assert s.att_std_rad == 2 * base.att_std_rad and s.accel_std_m_s2 == 2 * base.accel_std_m_s2
+    assert s.gyro_bias_std_rad_s == 0.5 * base.gyro_bias_std_rad_s
+    assert s.accel_bias_std_m_s2 == 0.5 * base.accel_bias_std_m_s2
+    assert base.scaled(white=0.0, bias=0.0) == SensorNoise.off()
+    with pytest.raises(ValueError, match="white"):
+        base.scaled(white=-1.0)
