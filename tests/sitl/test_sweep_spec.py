@@ -158,3 +158,20 @@ def test_a_spec_without_controllers_or_waypoints_says_which():
         parse_spec("[flights]\nwaypoints = ['spiral']\n")
     with pytest.raises(SpecError, match="flights.waypoints': is required"):
         parse_spec("[flights]\ncontrollers = ['lqg']\n")
+
+
+def test_docs_running_documents_every_field_and_parameter():
+    """docs/running.md's sweep section names every spec field and every parameter with its unit, domain and
+    default, as the code has them."""
+    from pathlib import Path
+
+    from sitl.sweep_spec import FLIGHT_KEYS, REPORT_KEYS, TOP_KEYS
+
+    text = (Path(__file__).parents[2] / "docs" / "running.md").read_text()
+    section = text[text.index("## Monte Carlo sweeps"):]
+    section = section[:section.index("\n## ", 1)]
+    for key in (*TOP_KEYS[:2], *FLIGHT_KEYS, *REPORT_KEYS):
+        assert f"`{key}" in section or f" {key}`" in section, key
+    for p in PARAMETERS:
+        default = str(p.default).lower() if p.kind is bool else f"{p.default:g}"
+        assert f"| `{p.name}` | {p.unit} | {p.kind.__name__} | {p.domain()} | {default} |" in section, p.name
