@@ -57,11 +57,14 @@ def plan_flights(spec: SweepSpec, params: VehicleParams) -> dict:
     for flight in spec.flights:
         try:
             req = flight_request(flight.path, flight.planner, flight.time_s, flight.speed_m_s)
+        except ValueError as exc:  # the file's own errors name its line
+            raise spec.error("flights", "waypoints", f"cannot read {flight.waypoints}: {exc}") from exc
+        try:
             plans[flight] = plan(req.planner, req.waypoints.positions, params, time_s=req.time_s,
                                  speed_m_s=req.speed_m_s, yaws_rad=req.waypoints.yaws).trajectory
         except (InfeasibleRequest, NoFeasiblePlan, ValueError) as exc:
-            field = "speeds_m_s" if flight.speed_m_s is not None else "times_s" if flight.time_s else "waypoints"
-            raise SpecError(f"{spec.path}: field 'flights.{field}': cannot plan {flight.label}: {exc}") from exc
+            field = "speeds_m_s" if flight.speed_m_s is not None else "times_s" if flight.time_s else "planners"
+            raise spec.error("flights", field, f"cannot plan {flight.label}: {exc}") from exc
     return plans
 
 
@@ -183,11 +186,13 @@ def _sha256(text: str) -> str:
 # --- the sweep ----------------------------------------------------------------------------------------------------
 def sweep(spec: SweepSpec, out: Path, *, jobs: int = 1, dask: str | None = None, resume: bool = False,
           progress: Callable[..., None] | None = None, params: VehicleParams | None = None,
-          log: Callable[[str], None] = lambda line: None) -> list[dict]:
+          log: Callable[[str], None] = lambda line: None, prepare: Callable[[], None] = lambda: None) -> list[dict]:
     """Fly every run of ``spec`` not yet in ``out``'s journal and write the outputs; the rows, in index order.
 
-    ``jobs`` worker processes (1: in this process) or the dask scheduler at ``dask``. Raises SpecError for a spec
-    that cannot be flown or an output directory that holds another sweep (nothing is written then)."""
+    ``jobs`` worker processes (1: in this process) or the dask scheduler at ``dask``; ``prepare`` runs once the
+    spec's flights are planned, before any run (the command line loads the compiled kernels there, which forked
+    workers then inherit). Raises SpecError for a spec that cannot be flown or an output directory that holds
+    another sweep (nothing is written then)."""
     params = params if params is not None else VehicleParams()
     journal = Journal(out / JOURNAL)
     if out.exists() and not out.is_dir():
@@ -200,6 +205,7 @@ def sweep(spec: SweepSpec, out: Path, *, jobs: int = 1, dask: str | None = None,
                         "must fly the same runs; choose another --out for a new spec")
     runs = spec.runs()
     plans = plan_flights(spec, params)
+    prepare()
     out.mkdir(parents=True, exist_ok=True)
     write_atomically(out / SPEC_COPY, spec.text.encode("utf-8"))
     done, dropped = journal.read()
@@ -304,11 +310,10 @@ def run_command(args: argparse.Namespace) -> int:
         spec = load_spec(args.spec)
         if args.run is not None:
             return _run_one(spec, args.run)
-        _prepare_kernels(prog)
         t0 = time.monotonic()
         rows = sweep(spec, out, jobs=args.jobs, dask=args.dask, resume=args.resume,
-                     progress=ProgressLine(prog, "runs").show, log=lambda line: print(f"{prog}: {line}",
-                                                                                       file=sys.stderr, flush=True))
+                     progress=ProgressLine(prog, "runs").show, prepare=lambda: _prepare_kernels(prog),
+                     log=lambda line: print(f"{prog}: {line}", file=sys.stderr, flush=True))
     except SpecError as exc:
         return fail(str(exc))
     except KeyboardInterrupt:

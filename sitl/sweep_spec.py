@@ -212,6 +212,10 @@ class SweepSpec:
     """parameter name -> Distribution, every parameter (defaults filled in)"""
     failure_map: tuple[str, str] | None
 
+    def error(self, table: str, key: str, message: str) -> SpecError:
+        """A SpecError about the field ``table.key``, naming its line in the spec."""
+        return _Locator(self.text, self.path).error(table, key, message)
+
     @property
     def grid_axes(self) -> list[str]:
         return [p.name for p in PARAMETERS if self.distributions[p.name].kind == "list"]

@@ -185,3 +185,18 @@ def test_a_dask_local_cluster_gives_the_local_pools_rows(spec_file, tmp_path):
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         clustered = sweep(spec, tmp_path / "dask", dask=cluster.scheduler_address)
     assert _same(clustered, pooled)
+
+
+def test_a_flight_the_planner_refuses_or_a_bad_file_is_a_bad_spec_named_by_line(spec_file, tmp_path):
+    fast = spec_file.with_name("fast.toml")
+    fast.write_text(SPEC.replace("times_s = [4.0]", "times_s = [0.5]"))
+    with pytest.raises(SpecError, match=r"fast.toml, line 8: field 'flights.times_s': cannot plan short linear "
+                                        r"0.5 s: .*too short"):
+        sweep(load_spec(fast), tmp_path / "out", jobs=1)
+    (tmp_path / "broken.waypoints").write_text("QGC WPL 110\n0\t1\t0\t16\n")
+    broken = spec_file.with_name("broken.toml")
+    broken.write_text(SPEC.replace("short.waypoints", "broken.waypoints"))
+    with pytest.raises(SpecError, match=r"broken.toml, line 6: field 'flights.waypoints': cannot read "
+                                        r"broken.waypoints: .*line 2"):
+        sweep(load_spec(broken), tmp_path / "out", jobs=1)
+    assert not (tmp_path / "out").exists()
