@@ -32,6 +32,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from importlib import resources
 from pathlib import Path
 
@@ -137,7 +138,11 @@ def _dask(tasks: list[tuple], address: str) -> Iterator[dict]:
         from distributed import as_completed as dask_completed
     except ImportError as exc:
         raise SpecError("--dask needs the distributed package: pip install -e '.[cluster]'") from exc
-    with Client(address, timeout=30) as client:
+    try:
+        client = Client(address, timeout=30)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SpecError(f"--dask {address}: cannot reach the scheduler: {exc}") from exc
+    with client:
         trajectories = {id(t[1]): t[1] for t in tasks}
         scattered = {key: client.scatter(traj, broadcast=True) for key, traj in trajectories.items()}
         futures = [client.submit(fly_row, run, scattered[id(traj)], params, settle, path, pure=False)
@@ -320,6 +325,10 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"\n{prog}: interrupted; the finished runs are in {out / JOURNAL}: "
               f"sitl sweep {args.spec} --out {out} --resume goes on", file=sys.stderr)
         return 130
+    except BrokenProcessPool as exc:  # a worker killed (out of memory, a signal): the runs done are kept
+        print(f"{prog}: a worker process died ({exc}); the finished runs are in {out / JOURNAL}: "
+              f"sitl sweep {args.spec} --out {out} --resume goes on", file=sys.stderr)
+        return 1
     except OSError as exc:
         return fail(f"cannot write the results: {exc}")
     _print_summary(rows, out, time.monotonic() - t0)
