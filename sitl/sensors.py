@@ -56,6 +56,16 @@ class SensorModel:
         """the white noises' standard deviations, in the order they are drawn (``physics.SENSOR_NOISES``)"""
         self._draws = 3 * int(np.count_nonzero(self._stds > 0))
 
+    @property
+    def stds(self) -> np.ndarray:
+        """The white noises' standard deviations (6,), in the order they are drawn (``physics.SENSOR_NOISES``)."""
+        return self._stds.copy()
+
+    @property
+    def draws(self) -> int:
+        """How many standard normals one sample draws (3 per nonzero white noise)."""
+        return self._draws
+
     def _noise(self, std: float) -> np.ndarray:
         return self.rng.normal(0.0, std, 3) if std > 0 else np.zeros(3)
 

@@ -2,7 +2,8 @@
 
 The spec (``sitl/sweep_spec.py``; ``sitl sweep --example`` prints one) names the flights, the controllers and the
 distributions of the plant's errors, the wind, the sensors and the loop; each run is one flight of the in-process
-closed loop (``sitl/batch.py``) and becomes one row. Runs go to a local process pool over every core by default,
+closed loop (``sitl/batch.py``'s, flown by ``sitl/compiled_loop.py``: the same flight bit for bit) and becomes one
+row. Runs go to a local process pool over every core by default,
 or with ``--dask tcp://HOST:8786`` to a dask.distributed cluster (``pip install -e '.[cluster]'``); a run depends
 on the spec and its index alone, so both give the same rows.
 
@@ -70,16 +71,18 @@ def plan_flights(spec: SweepSpec, params: VehicleParams) -> dict:
 
 
 def fly(run: SweepRun, trajectory, params: VehicleParams, settle_s: float) -> dict:
-    """Fly ``run`` on its planned ``trajectory``: its figures (``RESULT_KEYS``)."""
+    """Fly ``run`` on its planned ``trajectory``: its figures (``RESULT_KEYS``). The flight is
+    ``run_closed_loop``'s, flown by the compiled loop (``sitl/compiled_loop.py``: the same flight bit for bit, about
+    six times faster)."""
     from flightstack.estimation.noise import SensorNoise
-    from sitl.batch import run_closed_loop
+    from sitl.compiled_loop import fly_compiled
     from sitl.environment import Environment
 
     v = run.values
     heading = math.radians(v["wind_direction_deg"])
     env = Environment(wind_force_n=(v["wind_mean_n"] * math.cos(heading), v["wind_mean_n"] * math.sin(heading), 0.0),
                       gust_std_n=v["gust_std_n"], gust_time_constant_s=v["gust_time_constant_s"])
-    result = run_closed_loop(
+    result = fly_compiled(
         run.controller, trajectory, params, rate_hz=v["rate_hz"], mass_scale=v["mass_scale"],
         inertia_scale=v["inertia_scale"], thrust_scale=v["thrust_scale"], rotor_time_scale=v["rotor_tau_scale"],
         env=env, noise=SensorNoise().scaled(white=v["noise_scale"], bias=v["bias_scale"]),
@@ -336,12 +339,16 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def _prepare_kernels(prog: str) -> None:
-    """Compile or load both sides' kernels once here: forked workers inherit them."""
+    """Compile or load the kernels once here (the plant's, the vehicle's and the compiled flight's, which inlines
+    both): forked workers inherit them, and a cold cache is filled once, with a line that says so."""
     from flightstack.control.registry import prepare_kernels as vehicle_kernels
+    from flightstack.process import load_kernels
+    from sitl import compiled_loop
     from sitl.cli import prepare_kernels as plant_kernels
 
     plant_kernels(prog)
     vehicle_kernels(prog)
+    load_kernels(prog, "the compiled flight's kernels", compiled_loop.kernels_cached(), compiled_loop.warm_up)
 
 
 def _run_one(spec: SweepSpec, index: int) -> int:

@@ -81,6 +81,11 @@ class ReferenceTable:
     def __len__(self) -> int:
         return len(self._rows)
 
+    @property
+    def stacked(self) -> Reference:
+        """Every row at once: the one vectorized pass, its fields stacked over the tick times (read-only use)."""
+        return self._stacked
+
     def at(self, time_s: float) -> Reference:
         k = min(max(round(time_s * self.rate_hz), 0), len(self._rows) - 1)
         row = self._rows[k]
