@@ -53,6 +53,7 @@ import hashlib
 import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
@@ -628,6 +629,71 @@ def _reason(stop: int, k: int, period_us: int, failure: np.ndarray) -> str:
     return f"kernel: an exception was raised in the compiled tick at t = {t:.3f} s"
 
 
+@dataclass(frozen=True)
+class FlightDesign:
+    """The part of a flight's set-up that depends on the controller, the trajectory and the loop alone, not on the
+    plant, the wind, the noise or the seed: the controller's design, its pipeline and the reference rows. Made once
+    by :func:`design_flight`, it flies any number of plants (:func:`fly_designed`; a sweep's runs), each flight the
+    one ``fly_compiled`` flies; nothing in it changes in a flight."""
+
+    ctrl: Controller
+    pipeline: ControlPipeline
+    law: int
+    trajectory: Trajectory
+    params: VehicleParams
+    """the model (the plant is made from it, scaled)"""
+    delay_compensation: bool
+    n_ticks: int
+    refs: np.ndarray
+    ref_index: np.ndarray
+
+
+def design_flight(controller: str, trajectory: Trajectory, params: VehicleParams | None = None, *,
+                  rate_hz: float = 250.0, delay_compensation: bool = True, settle_s: float = 3.0,
+                  weights: dict | None = None) -> FlightDesign:
+    """The controller named ``controller`` designed for ``params`` at ``rate_hz`` (``weights``: make_controller's
+    keywords), its pipeline following ``trajectory`` and its reference rows over the flight and ``settle_s`` of
+    hover; ValueError for an option the compiled loop does not fly (the LQG's time-varying filter, feedback
+    linearization's ``mass_tau_s`` and ``plant_mass_kg``)."""
+    model = params if params is not None else VehicleParams()
+    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
+    pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
+    law = _law_code(ctrl, pipeline)
+    n = math.ceil((trajectory.duration + settle_s) * 1e6 / pipeline.period_usec) + 1
+    refs, ref_index = _references(pipeline, n)
+    return FlightDesign(ctrl, pipeline, law, trajectory, model, bool(delay_compensation), n, refs, ref_index)
+
+
+def fly_designed(design: FlightDesign, *, mass_scale: float = 1.0, inertia_scale: float = 1.0,
+                 thrust_scale: float = 1.0, rotor_time_scale: float = 1.0, env: Environment | None = None,
+                 noise: SensorNoise | None = None, delay_samples: int = 1,
+                 seed: int | np.random.SeedSequence = 0) -> RunResult:
+    """Fly ``design`` against the truth plant these arguments make (``World``'s), as ``fly_compiled`` does."""
+    if not (isinstance(delay_samples, int) and delay_samples >= 0):
+        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+    ctrl, pipeline, n, refs, ref_index = design.ctrl, design.pipeline, design.n_ticks, design.refs, design.ref_index
+    start = design.trajectory.sample(0.0)
+    world = World(design.params, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
+                  thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
+    period_us = pipeline.period_usec
+    vec, mats = _parameters(ctrl, pipeline, world, period_us)
+    sensors = world.sensors
+    n_draws, gusts = sensors.draws, world.plant.env.gust_std_n != 0
+    pos, rotor, quat, held, answer = (np.full((n, k), np.nan) for k in (3, 4, 4, 4, 4))
+    tilt, sat, failure = np.zeros(n), np.zeros(n, bool), np.zeros(4)
+    wall0 = time.perf_counter()
+    draws = sensors.rng.standard_normal(n * (n_draws + (3 if gusts else 0)))  # the loop's normals, in its order
+    noises = (sensors.stds, np.array(sensors.gyro_bias, dtype=float),
+              np.array(sensors.accel_bias, dtype=float), draws)
+    k, stop = _fly(design.law, n, int(delay_samples), design.delay_compensation, n_draws, bool(gusts), vec, mats,
+                   _plant_arrays(world), noises, refs, ref_index, (pos, rotor, quat, held, answer), tilt, sat, failure)
+    wall = time.perf_counter() - wall0
+    m = max(k, 1)
+    return RunResult(np.arange(m) * period_us * 1e-6, pos[:m], refs[ref_index[:m], R_POS:R_POS + 3], rotor[:m],
+                     held[:m], tilt[:m], quat[:m], sat[:m], np.zeros(m), wall, stop == COMPLETED,
+                     _reason(stop, k, period_us, failure))
+
+
 def fly_compiled(
     controller: str,
     trajectory: Trajectory,
@@ -651,34 +717,11 @@ def fly_compiled(
     ``run_closed_loop``'s (make_controller's keywords); ValueError for an option the loop does not fly (the LQG's
     time-varying filter, feedback linearization's ``mass_tau_s`` and ``plant_mass_kg``). A controller singularity
     or a plant error is ``completed=False`` with its reason (``run_closed_loop`` raises at a singularity)."""
-    if not (isinstance(delay_samples, int) and delay_samples >= 0):
-        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
-    model = params if params is not None else VehicleParams()
-    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
-    pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
-    law = _law_code(ctrl, pipeline)
-    start = trajectory.sample(0.0)
-    world = World(model, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
-                  thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
-    period_us = pipeline.period_usec
-    n = math.ceil((trajectory.duration + settle_s) * 1e6 / period_us) + 1
-    vec, mats = _parameters(ctrl, pipeline, world, period_us)
-    refs, ref_index = _references(pipeline, n)
-    sensors = world.sensors
-    n_draws, gusts = sensors.draws, world.plant.env.gust_std_n != 0
-    pos, rotor, quat, held, answer = (np.full((n, k), np.nan) for k in (3, 4, 4, 4, 4))
-    tilt, sat, failure = np.zeros(n), np.zeros(n, bool), np.zeros(4)
-    wall0 = time.perf_counter()
-    draws = sensors.rng.standard_normal(n * (n_draws + (3 if gusts else 0)))  # the loop's normals, in its order
-    noises = (sensors.stds, np.array(sensors.gyro_bias, dtype=float),
-              np.array(sensors.accel_bias, dtype=float), draws)
-    k, stop = _fly(law, n, int(delay_samples), bool(delay_compensation), n_draws, bool(gusts), vec, mats,
-                   _plant_arrays(world), noises, refs, ref_index, (pos, rotor, quat, held, answer), tilt, sat, failure)
-    wall = time.perf_counter() - wall0
-    m = max(k, 1)
-    return RunResult(np.arange(m) * period_us * 1e-6, pos[:m], refs[ref_index[:m], R_POS:R_POS + 3], rotor[:m],
-                     held[:m], tilt[:m], quat[:m], sat[:m], np.zeros(m), wall, stop == COMPLETED,
-                     _reason(stop, k, period_us, failure))
+    design = design_flight(controller, trajectory, params, rate_hz=rate_hz, delay_compensation=delay_compensation,
+                           settle_s=settle_s, weights=weights)
+    return fly_designed(design, mass_scale=mass_scale, inertia_scale=inertia_scale, thrust_scale=thrust_scale,
+                        rotor_time_scale=rotor_time_scale, env=env, noise=noise, delay_samples=delay_samples,
+                        seed=seed)
 
 
 # --- the cache, loaded or filled -----------------------------------------------------------------------------------

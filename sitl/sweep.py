@@ -70,24 +70,34 @@ def plan_flights(spec: SweepSpec, params: VehicleParams) -> dict:
     return plans
 
 
-def fly(run: SweepRun, trajectory, params: VehicleParams, settle_s: float) -> dict:
+def design_key(run: SweepRun) -> tuple:
+    """What a run's controller design depends on (``compiled_loop.design_flight``): equal keys, one design."""
+    return run.flight, run.controller, run.values["rate_hz"], run.values["delay_compensation"]
+
+
+def fly(run: SweepRun, trajectory, params: VehicleParams, settle_s: float, designs: dict | None = None) -> dict:
     """Fly ``run`` on its planned ``trajectory``: its figures (``RESULT_KEYS``). The flight is
     ``run_closed_loop``'s, flown by the compiled loop (``sitl/compiled_loop.py``: the same flight bit for bit, about
-    six times faster)."""
+    six times faster); ``designs`` (``design_key`` -> ``FlightDesign``) keeps the controller designs of earlier runs
+    of the same task, so that each is designed once."""
     from flightstack.estimation.noise import SensorNoise
-    from sitl.compiled_loop import fly_compiled
+    from sitl.compiled_loop import design_flight, fly_designed
     from sitl.environment import Environment
 
     v = run.values
+    designs = {} if designs is None else designs
+    key = design_key(run)
+    if key not in designs:
+        designs[key] = design_flight(run.controller, trajectory, params, rate_hz=v["rate_hz"],
+                                     delay_compensation=v["delay_compensation"], settle_s=settle_s)
     heading = math.radians(v["wind_direction_deg"])
     env = Environment(wind_force_n=(v["wind_mean_n"] * math.cos(heading), v["wind_mean_n"] * math.sin(heading), 0.0),
                       gust_std_n=v["gust_std_n"], gust_time_constant_s=v["gust_time_constant_s"])
-    result = fly_compiled(
-        run.controller, trajectory, params, rate_hz=v["rate_hz"], mass_scale=v["mass_scale"],
-        inertia_scale=v["inertia_scale"], thrust_scale=v["thrust_scale"], rotor_time_scale=v["rotor_tau_scale"],
-        env=env, noise=SensorNoise().scaled(white=v["noise_scale"], bias=v["bias_scale"]),
-        delay_compensation=v["delay_compensation"], delay_samples=v["delay_samples"], seed=run.stream(0),
-        settle_s=settle_s)
+    result = fly_designed(
+        designs[key], mass_scale=v["mass_scale"], inertia_scale=v["inertia_scale"], thrust_scale=v["thrust_scale"],
+        rotor_time_scale=v["rotor_tau_scale"], env=env,
+        noise=SensorNoise().scaled(white=v["noise_scale"], bias=v["bias_scale"]), delay_samples=v["delay_samples"],
+        seed=run.stream(0))
     summary = result.summary()
     summary["wall_s"] = result.wall_s
     return {k: summary[k] for k in RESULT_KEYS}
@@ -109,24 +119,46 @@ def row(run: SweepRun, figures: dict, spec_path: str) -> dict:
     }
 
 
-def fly_row(run: SweepRun, trajectory, params: VehicleParams, settle_s: float, spec_path: str) -> dict:
+def fly_row(run: SweepRun, trajectory, params: VehicleParams, settle_s: float, spec_path: str,
+            designs: dict | None = None) -> dict:
     """``row`` of ``fly``; a run that raises is a failed row with the exception as its reason."""
     try:
-        figures = fly(run, trajectory, params, settle_s)
+        figures = fly(run, trajectory, params, settle_s, designs)
     except Exception as exc:  # noqa: BLE001 - a run that raises is a failed row, never an aborted sweep
         figures = {"completed": False, "reason": f"{type(exc).__name__}: {exc}"}
     return row(run, figures, spec_path)
 
 
+def fly_chunk(runs: list[SweepRun], trajectory, params: VehicleParams, settle_s: float, spec_path: str) -> list[dict]:
+    """The rows of ``runs`` (one task: runs of one flight, mostly of one design), each design made once."""
+    designs: dict = {}
+    return [fly_row(run, trajectory, params, settle_s, spec_path, designs) for run in runs]
+
+
+CHUNK_RUNS = 8
+"""at most this many runs per task: a task designs its controller once, and a crash loses at most the tasks in
+flight"""
+
+
+def chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
+    """``runs`` as tasks: grouped by design (``design_key``, in index order within a group), each group cut into
+    pieces of at most ``CHUNK_RUNS``, fewer when that leaves each worker under four tasks (the last ones balance)."""
+    size = max(1, min(CHUNK_RUNS, math.ceil(len(runs) / (4 * max(workers, 1)))))
+    groups: dict[tuple, list[SweepRun]] = {}
+    for run in runs:
+        groups.setdefault(design_key(run), []).append(run)
+    return [group[i:i + size] for group in groups.values() for i in range(0, len(group), size)]
+
+
 # --- where the runs go ------------------------------------------------------------------------------------------
-def _serial(tasks: list[tuple]) -> Iterator[dict]:
+def _serial(tasks: list[tuple]) -> Iterator[list[dict]]:
     for task in tasks:
-        yield fly_row(*task)
+        yield fly_chunk(*task)
 
 
-def _pool(tasks: list[tuple], jobs: int) -> Iterator[dict]:
+def _pool(tasks: list[tuple], jobs: int) -> Iterator[list[dict]]:
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(fly_row, *task) for task in tasks]
+        futures = [pool.submit(fly_chunk, *task) for task in tasks]
         try:
             for future in as_completed(futures):
                 yield future.result()
@@ -135,26 +167,29 @@ def _pool(tasks: list[tuple], jobs: int) -> Iterator[dict]:
                 future.cancel()
 
 
-def _dask(tasks: list[tuple], address: str) -> Iterator[dict]:
+def _dask(tasks: list[tuple], client) -> Iterator[list[dict]]:
+    from distributed import as_completed as dask_completed
+
+    trajectories = {id(t[1]): t[1] for t in tasks}
+    scattered = {key: client.scatter(traj, broadcast=True) for key, traj in trajectories.items()}
+    futures = [client.submit(fly_chunk, runs, scattered[id(traj)], params, settle, path, pure=False)
+               for runs, traj, params, settle, path in tasks]
+    try:
+        for future in dask_completed(futures):
+            yield future.result()
+    finally:
+        client.cancel(futures)
+
+
+def _dask_client(address: str):
     try:
         from distributed import Client
-        from distributed import as_completed as dask_completed
     except ImportError as exc:
         raise SpecError("--dask needs the distributed package: pip install -e '.[cluster]'") from exc
     try:
-        client = Client(address, timeout=30)
+        return Client(address, timeout=30)
     except (OSError, TimeoutError, ValueError) as exc:
         raise SpecError(f"--dask {address}: cannot reach the scheduler: {exc}") from exc
-    with client:
-        trajectories = {id(t[1]): t[1] for t in tasks}
-        scattered = {key: client.scatter(traj, broadcast=True) for key, traj in trajectories.items()}
-        futures = [client.submit(fly_row, run, scattered[id(traj)], params, settle, path, pure=False)
-                   for run, traj, params, settle, path in tasks]
-        try:
-            for future in dask_completed(futures):
-                yield future.result()
-        finally:
-            client.cancel(futures)
 
 
 # --- the journal --------------------------------------------------------------------------------------------------
@@ -224,28 +259,32 @@ def sweep(spec: SweepSpec, out: Path, *, jobs: int = 1, dask: str | None = None,
     meta = _read_meta(out / META)
     log(f"{len(runs)} runs, {len(done)} already done, {len(todo)} to fly "
         f"{'on ' + dask if dask else f'on {jobs} worker(s)'}")
-    tasks = [(run, plans[run.flight], params, spec.settle_s, spec.path) for run in todo]
-    if dask:
-        results = _dask(tasks, dask)
-    elif jobs > 1 and len(tasks) > 1:
-        results = _pool(tasks, min(jobs, len(tasks)))
-    else:
-        results = _serial(tasks)
-    t0 = time.monotonic()
-    failed = sum(not r["completed"] for r in done.values())
-    already = len(done)
-    try:
-        with contextlib.closing(results):
-            for r in results:
-                journal.append(r)
-                done[r["index"]] = r
-                failed += not r["completed"]
-                if progress:
-                    progress(len(done), len(runs), time.monotonic() - t0, failed, already=already)
-    finally:
-        meta = {"spec_sha256": _sha256(spec.text), "runs": len(runs), "done": len(done),
-                "wall_s": meta.get("wall_s", 0.0) + time.monotonic() - t0}
-        write_atomically(out / META, json.dumps(meta, indent=2).encode("utf-8"))
+    with contextlib.ExitStack() as stack:
+        client = stack.enter_context(_dask_client(dask)) if dask else None
+        workers = sum(client.nthreads().values()) if client is not None else jobs
+        tasks = [(chunk, plans[chunk[0].flight], params, spec.settle_s, spec.path) for chunk in chunks(todo, workers)]
+        if client is not None:
+            results = _dask(tasks, client)
+        elif jobs > 1 and len(tasks) > 1:
+            results = _pool(tasks, min(jobs, len(tasks)))
+        else:
+            results = _serial(tasks)
+        t0 = time.monotonic()
+        failed = sum(not r["completed"] for r in done.values())
+        already = len(done)
+        try:
+            with contextlib.closing(results):
+                for chunk_rows in results:
+                    for r in chunk_rows:
+                        journal.append(r)
+                        done[r["index"]] = r
+                        failed += not r["completed"]
+                    if progress:
+                        progress(len(done), len(runs), time.monotonic() - t0, failed, already=already)
+        finally:
+            meta = {"spec_sha256": _sha256(spec.text), "runs": len(runs), "done": len(done),
+                    "wall_s": meta.get("wall_s", 0.0) + time.monotonic() - t0}
+            write_atomically(out / META, json.dumps(meta, indent=2).encode("utf-8"))
     rows = [done[i] for i in sorted(done)]
     write_outputs(out, spec, rows, meta["wall_s"])
     return rows

@@ -277,3 +277,18 @@ def test_a_changed_dependency_makes_the_cached_kernels_miss(tmp_path):
                               capture_output=True, text=True, timeout=120, check=False)
         assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
+
+
+def test_one_design_flies_many_plants_each_as_fly_compiled_flies_it():
+    """A sweep designs a controller once per flight and flies every run's plant with it: each flight is the one
+    fly_compiled flies alone, whatever flew before it with the same design."""
+    from sitl.compiled_loop import design_flight, fly_designed
+
+    design = design_flight("lqg", HOP, P, settle_s=0.5)
+    plants = [{"mass_scale": 1.3, "seed": 1}, {"env": Environment(gust_std_n=0.2), "seed": 2},
+              {"mass_scale": 1.3, "seed": 1}]
+    flown = [fly_designed(design, noise=SensorNoise(), **plant) for plant in plants]
+    for plant, result in zip(plants, flown, strict=True):
+        alone = fly_compiled("lqg", HOP, P, noise=SensorNoise(), settle_s=0.5, **plant)
+        assert_same_flight(alone, result)
+    assert_same_flight(flown[0], flown[2])

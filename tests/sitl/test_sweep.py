@@ -106,18 +106,22 @@ def test_a_killed_sweep_resumes_and_flies_only_what_it_lacks(spec_file, tmp_path
     full = sweep(spec, tmp_path / "full", jobs=1)
     out = tmp_path / "killed"
 
+    killed_at = []
+
     def kill_after_three(done, total, elapsed, failed, already=0):
-        if done == 3:
+        if done >= 3:  # rows arrive a task at a time (two runs each here)
+            killed_at.append(done)
             raise _Stop
 
     with pytest.raises(_Stop):
         sweep(spec, out, jobs=1, progress=kill_after_three)
-    assert len(Journal(out / JOURNAL).read()[0]) == 3
+    kept = killed_at[0]
+    assert 3 <= kept < 8 and len(Journal(out / JOURNAL).read()[0]) == kept
     with (out / JOURNAL).open("a") as f:  # a row cut short by the kill
-        f.write('{"index": 3, "sampl')
+        f.write('{"index": 7, "sampl')
     flown = []
     rows = sweep(spec, out, jobs=1, resume=True, progress=lambda done, *a, **k: flown.append(done))
-    assert flown == [4, 5, 6, 7, 8]  # five runs flown, the three done kept
+    assert flown[-1] == 8 and flown[0] > kept  # only the runs it lacked were flown, the ones done kept
     assert _same(rows, full)
     assert _same(read_rows(out / "runs.parquet"), full)
     again = sweep(spec, out, jobs=1, resume=True, progress=lambda *a, **k: flown.append(-1))
@@ -200,3 +204,15 @@ def test_a_flight_the_planner_refuses_or_a_bad_file_is_a_bad_spec_named_by_line(
                                         r"broken.waypoints: .*line 2"):
         sweep(load_spec(broken), tmp_path / "out", jobs=1)
     assert not (tmp_path / "out").exists()
+
+
+def test_tasks_group_runs_by_design_and_keep_every_worker_busy(spec_file):
+    from sitl.sweep import CHUNK_RUNS, chunks, design_key
+
+    runs = load_spec(spec_file).runs() * 30  # 240 runs: the chunk size reaches its cap
+    tasks = chunks(runs, workers=2)
+    assert sorted(id(r) for t in tasks for r in t) == sorted(id(r) for r in runs)
+    assert all(len({design_key(r) for r in t}) == 1 and len(t) <= CHUNK_RUNS for t in tasks)
+    assert max(len(t) for t in tasks) == CHUNK_RUNS
+    few = chunks(load_spec(spec_file).runs(), workers=2)  # 8 runs on 2 workers: one run per task
+    assert [len(t) for t in few] == [1] * 8
