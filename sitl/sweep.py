@@ -135,9 +135,9 @@ def fly_chunk(runs: list[SweepRun], trajectory, params: VehicleParams, settle_s:
     return [fly_row(run, trajectory, params, settle_s, spec_path, designs) for run in runs]
 
 
-CHUNK_RUNS = 8
-"""at most this many runs per task: a task designs its controller once, and a crash loses at most the tasks in
-flight"""
+CHUNK_RUNS = 4
+"""at most this many runs per task (about a second of work): a task designs its controller once, a crash loses at most
+the tasks in flight, and the last tasks, small, leave no worker idle long"""
 
 
 def chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
