@@ -10,8 +10,9 @@ on the spec and its index alone, so both give the same rows.
 What the output directory holds:
 
 * ``spec.toml``: the spec the sweep was started with (``--resume`` refuses another);
-* ``runs.jsonl``: the journal, one JSON row per finished run, appended and flushed to disk as each arrives, so a
-  crash or a kill loses at most the runs in flight, and ``--resume`` flies only the runs it lacks;
+* ``runs.jsonl``: the journal, one JSON row per finished run, appended and flushed to disk as each task of runs
+  arrives (``chunks``: up to ``CHUNK_RUNS`` runs of one controller design), so a crash or a kill loses at most the
+  tasks in flight, and ``--resume`` flies only the runs it lacks;
 * at the end: ``runs.parquet`` (every row, in index order), ``summary.csv`` (the failure rate and RMSE
   percentiles per controller and condition), ``report.md`` and ``report.html`` with the figures
   (``sitl/sweep_report.py``), ``sweep.json`` (the spec's hash and the wall time spent on it).
