@@ -754,7 +754,7 @@ def kernels_cached() -> bool | None:
 
 def warm_up() -> None:
     """Compile or load the flight kernel now (for every controller: the law is a run-time argument), so that the
-    first flight is not slow; for ``flightstack.process.load_kernels(prog, "the sweep's flight kernels",
+    first flight is not slow; for ``flightstack.process.load_kernels(prog, "the compiled flight's kernels",
     kernels_cached(), warm_up)``."""
     physics.warm_up()
     _fly(*_signature_arguments())

@@ -30,6 +30,7 @@ import io
 import json
 import math
 import os
+import shlex
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -116,7 +117,7 @@ def row(run: SweepRun, figures: dict, spec_path: str) -> dict:
         **{p.name: run.values[p.name] for p in PARAMETERS},
         **{k: figures.get(k, nan) for k in RESULT_KEYS if k not in ("completed", "reason")},
         "completed": bool(figures.get("completed", False)), "reason": str(figures.get("reason", "")),
-        "command": f"sitl sweep {spec_path} --run {run.index}",
+        "command": f"sitl sweep {shlex.quote(spec_path)} --run {run.index}",
     }
 
 
@@ -151,6 +152,10 @@ def chunks(runs: list[SweepRun], workers: int) -> list[list[SweepRun]]:
     return [group[i:i + size] for group in groups.values() for i in range(0, len(group), size)]
 
 
+class WorkerLost(RuntimeError):
+    """A worker process or the cluster failed (killed, out of memory, the scheduler gone): the runs done are kept."""
+
+
 # --- where the runs go ------------------------------------------------------------------------------------------
 def _serial(tasks: list[tuple]) -> Iterator[list[dict]]:
     for task in tasks:
@@ -162,7 +167,11 @@ def _pool(tasks: list[tuple], jobs: int) -> Iterator[list[dict]]:
         futures = [pool.submit(fly_chunk, *task) for task in tasks]
         try:
             for future in as_completed(futures):
-                yield future.result()
+                try:
+                    chunk_rows = future.result()
+                except BrokenProcessPool as exc:
+                    raise WorkerLost(str(exc)) from exc
+                yield chunk_rows
         finally:  # an interrupted sweep: what has not started never will
             for future in futures:
                 future.cancel()
@@ -177,7 +186,11 @@ def _dask(tasks: list[tuple], client) -> Iterator[list[dict]]:
                for runs, traj, params, settle, path in tasks]
     try:
         for future in dask_completed(futures):
-            yield future.result()
+            try:
+                chunk_rows = future.result()
+            except Exception as exc:  # fly_chunk turns a run's errors into rows: this one is the cluster's
+                raise WorkerLost(f"{type(exc).__name__}: {exc}") from exc
+            yield chunk_rows
     finally:
         client.cancel(futures)
 
@@ -207,10 +220,14 @@ class Journal:
         data = self.path.read_bytes()
         whole = data[:data.rfind(b"\n") + 1]
         rows = {}
-        for line in whole.decode("utf-8").splitlines():
+        for n, line in enumerate(whole.decode("utf-8", errors="replace").splitlines(), start=1):
             if line.strip():
-                r = json.loads(line)
-                rows[int(r["index"])] = r
+                try:
+                    r = json.loads(line)
+                    rows[int(r["index"])] = r
+                except (ValueError, KeyError, TypeError) as exc:
+                    raise SpecError(f"{self.path}, line {n}: not a row of this sweep ({exc}); the journal was changed "
+                                    "by hand: move it away to start again") from exc
         if len(whole) < len(data):
             with self.path.open("r+b") as f:  # the next row must start on a line of its own
                 f.truncate(len(whole))
@@ -225,6 +242,12 @@ class Journal:
 
 def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _inputs(spec: SweepSpec) -> dict[str, str]:
+    """SHA-256 of each waypoint file the spec flies, by its name in the spec: a resumed sweep must fly the same."""
+    return {f.waypoints: hashlib.sha256(Path(f.path).read_bytes()).hexdigest() for f in spec.flights
+            if f.path != f.waypoints or Path(f.path).is_file()}
 
 
 # --- the sweep ----------------------------------------------------------------------------------------------------
@@ -247,17 +270,25 @@ def sweep(spec: SweepSpec, out: Path, *, jobs: int = 1, dask: str | None = None,
     if resume and (out / SPEC_COPY).exists() and (out / SPEC_COPY).read_text(encoding="utf-8") != spec.text:
         raise SpecError(f"{spec.path} is not the spec {out} was started with ({out / SPEC_COPY}): a resumed sweep "
                         "must fly the same runs; choose another --out for a new spec")
+    if journal.path.exists() and not (out / SPEC_COPY).exists():
+        raise SpecError(f"{out} holds a journal but not the spec it was started with ({SPEC_COPY}): cannot tell "
+                        "whether its rows are this spec's; choose another --out")
     runs = spec.runs()
+    inputs = _inputs(spec)
+    meta = _read_meta(out / META)
+    if resume and meta.get("inputs", inputs) != inputs:
+        changed = sorted(k for k in inputs if meta["inputs"].get(k) != inputs[k])
+        raise SpecError(f"{', '.join(changed) or 'an input'} changed since {out} was started: its rows were flown "
+                        "on other waypoints; choose another --out")
+    done, dropped = journal.read()
+    if dropped:
+        log(f"dropped the last {dropped} bytes of {journal.path}: a row cut short when the sweep stopped")
+    done = {i: r for i, r in done.items() if 0 <= i < len(runs)}
     plans = plan_flights(spec, params)
     prepare()
     out.mkdir(parents=True, exist_ok=True)
     write_atomically(out / SPEC_COPY, spec.text.encode("utf-8"))
-    done, dropped = journal.read()
-    if dropped:
-        log(f"dropped the last {dropped} bytes of {journal.path}: a row cut short when the sweep stopped")
-    done = {i: r for i, r in done.items() if i < len(runs)}
     todo = [run for run in runs if run.index not in done]
-    meta = _read_meta(out / META)
     log(f"{len(runs)} runs, {len(done)} already done, {len(todo)} to fly "
         f"{'on ' + dask if dask else f'on {jobs} worker(s)'}")
     with contextlib.ExitStack() as stack:
@@ -283,7 +314,7 @@ def sweep(spec: SweepSpec, out: Path, *, jobs: int = 1, dask: str | None = None,
                     if progress:
                         progress(len(done), len(runs), time.monotonic() - t0, failed, already=already)
         finally:
-            meta = {"spec_sha256": _sha256(spec.text), "runs": len(runs), "done": len(done),
+            meta = {"spec_sha256": _sha256(spec.text), "inputs": inputs, "runs": len(runs), "done": len(done),
                     "wall_s": meta.get("wall_s", 0.0) + time.monotonic() - t0}
             write_atomically(out / META, json.dumps(meta, indent=2).encode("utf-8"))
     rows = [done[i] for i in sorted(done)]
@@ -368,12 +399,12 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"\n{prog}: interrupted; the finished runs are in {out / JOURNAL}: "
               f"sitl sweep {args.spec} --out {out} --resume goes on", file=sys.stderr)
         return 130
-    except BrokenProcessPool as exc:  # a worker killed (out of memory, a signal): the runs done are kept
-        print(f"{prog}: a worker process died ({exc}); the finished runs are in {out / JOURNAL}: "
+    except WorkerLost as exc:  # a worker killed (out of memory, a signal) or the cluster gone: the runs done are kept
+        print(f"{prog}: a worker failed ({exc}); the finished runs are in {out / JOURNAL}: "
               f"sitl sweep {args.spec} --out {out} --resume goes on", file=sys.stderr)
         return 1
     except OSError as exc:
-        return fail(f"cannot write the results: {exc}")
+        return fail(str(exc))
     _print_summary(rows, out, time.monotonic() - t0)
     return 0
 

@@ -35,6 +35,7 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -86,14 +87,16 @@ PARAMETERS: tuple[Parameter, ...] = (
     Parameter("gust_time_constant_s", "s", float, 2.0, 0.0, INF, True, "the gust's correlation time [s]"),
     Parameter("noise_scale", "-", float, 1.0, 0.0, INF, False,
               "the sensors' white noise over the defaults the filters are designed for (0: none)"),
-    Parameter("bias_scale", "-", float, 1.0, 0.0, INF, False, "the sensors' turn-on biases over the defaults"),
+    Parameter("bias_scale", "-", float, 1.0, 0.0, INF, False,
+              "the sensors' turn-on biases (gyro, accelerometer) over the defaults (no estimator of the four "
+              "controllers reads the IMU: today it changes no flight)"),
     Parameter("rate_hz", "Hz", float, 250.0, 20.0, 2000.0, False, "the control loop's rate [Hz]"),
     Parameter("delay_compensation", "-", bool, True, 0.0, 1.0, False, "the one-step delay compensation"),
     Parameter("delay_samples", "samples", int, 1, 0.0, 10.0, False,
               "the computation delay: a command takes effect this many samples after its measurement"),
 )
 """every parameter a sweep can draw, in the order of their random streams (append only)"""
-BY_NAME = {p.name: p for p in PARAMETERS}
+BY_NAME = MappingProxyType({p.name: p for p in PARAMETERS})
 TOP_KEYS = ("seed", "seeds", "flights", "parameters", "report")
 FLIGHT_KEYS = ("controllers", "waypoints", "planners", "speeds_m_s", "times_s", "settle_s")
 REPORT_KEYS = ("failure_map",)
@@ -117,10 +120,10 @@ class Distribution:
         """One value, from ``rng``'s first uniform draw (inverse CDF; integers for an integer parameter)."""
         if self.kind == "uniform" and parameter.kind is int:
             return int(rng.integers(int(self.args[0]), int(self.args[1]), endpoint=True))
-        u = float(rng.random())
+        u = min(max(float(rng.random()), 2.0**-53), 1.0 - 2.0**-53)  # ndtri(0) would be -inf
         if self.kind == "uniform":
             return self.args[0] + u * (self.args[1] - self.args[0])
-        mu, sigma = (self.args[0], self.args[1]) if self.kind == "normal" else (math.log(self.args[0]), self.args[1])
+        mu, sigma = self._normal_parameters()
         lo, hi = self._normal_bounds()
         a, b = ndtr((lo - mu) / sigma), ndtr((hi - mu) / sigma)
         z = float(ndtri(a + u * (b - a)))
@@ -135,8 +138,21 @@ class Distribution:
             return (math.log(lo) if lo > 0 else -INF), (math.log(hi) if hi < INF else INF)
         return lo, hi
 
+    def _normal_parameters(self) -> tuple[float, float]:
+        """(mean, standard deviation) of the normal variable (ln x for the log-normal)."""
+        return (self.args[0], self.args[1]) if self.kind == "normal" else (math.log(self.args[0]), self.args[1])
+
+    def reach(self) -> tuple[float, float]:
+        """The values the distribution can draw, in the parameter's units: its bounds, or for a log-normal without
+        them, exp(mu -+ 8.3 sigma) (u is kept within 2^-53 of 0 and 1, and ndtri(2^-53) is -8.2)."""
+        if self.bounds is not None:
+            return self.bounds
+        mu, sigma = self._normal_parameters()
+        with np.errstate(over="ignore", under="ignore"):
+            return float(np.exp(mu - 8.3 * sigma)), float(np.exp(mu + 8.3 * sigma))
+
     def mass_within_bounds(self) -> float:
-        mu, sigma = (self.args[0], self.args[1]) if self.kind == "normal" else (math.log(self.args[0]), self.args[1])
+        mu, sigma = self._normal_parameters()
         lo, hi = self._normal_bounds()
         return float(ndtr((hi - mu) / sigma) - ndtr((lo - mu) / sigma))
 
@@ -171,7 +187,7 @@ class Flight:
     def label(self) -> str:
         from flightstack.mission.scenarios import SCENARIOS
 
-        name = self.waypoints if self.waypoints in SCENARIOS else Path(self.waypoints).stem
+        name = self.waypoints if self.waypoints in SCENARIOS else str(Path(self.waypoints).with_suffix(""))
         request = (f" {self.speed_m_s:g} m/s" if self.speed_m_s is not None else
                    f" {self.time_s:g} s" if self.time_s is not None else "")
         return f"{name}{' ' + self.planner if self.planner else ''}{request}"
@@ -232,7 +248,9 @@ class SweepSpec:
         return [(flight, dict(zip(axes, combo, strict=True))) for flight in self.flights for combo in combos]
 
     def count(self) -> int:
-        return len(self.conditions()) * self.seeds * len(self.controllers)
+        """How many runs the spec makes (computed, not built: a large grid is refused before it is made)."""
+        return len(self.flights) * math.prod(len(self.distributions[a].args) for a in self.grid_axes) * \
+            self.seeds * len(self.controllers)
 
     def runs(self) -> list[SweepRun]:
         """Every run, in index order: conditions, then seed numbers, then controllers."""
@@ -274,6 +292,8 @@ def parse_spec(text: str, path: str = "<spec>") -> SweepSpec:
     where = _Locator(text, path)
     _known(doc, TOP_KEYS, "", where)
     seed = _integer(doc.get("seed", 0), "seed", where, low=0)
+    if seed >= 2**63:  # the table's integer columns are 64-bit
+        raise where.error("", "seed", f"must be below 2^63, got {seed}")
     seeds = _integer(doc.get("seeds", 1), "seeds", where, low=1)
     flights_table = _table(doc, "flights", where)
     _known(flights_table, FLIGHT_KEYS, "flights", where)
@@ -291,7 +311,8 @@ def parse_spec(text: str, path: str = "<spec>") -> SweepSpec:
     _known(report, REPORT_KEYS, "report", where)
     failure_map = report.get("failure_map")
     if failure_map is not None:
-        if not (isinstance(failure_map, list) and len(failure_map) == 2 and all(k in BY_NAME for k in failure_map)
+        if not (isinstance(failure_map, list) and len(failure_map) == 2
+                and all(isinstance(k, str) and k in BY_NAME for k in failure_map)
                 and failure_map[0] != failure_map[1]):
             raise where.error("report", "failure_map", f"must name two different parameters, got {failure_map!r}")
         failure_map = (failure_map[0], failure_map[1])
@@ -479,4 +500,8 @@ def _distribution(value: Any, p: Parameter, where: _Locator) -> Distribution:
     dist = Distribution(kind, (float(args[0]), float(args[1])), bounds)
     if dist.mass_within_bounds() < 1e-9:
         raise fail(f"the bounds hold almost none of the {kind}'s probability (< 1e-9)")
+    lo, hi = dist.reach()
+    if not (math.isfinite(lo) and math.isfinite(hi) and p.contains(lo) and p.contains(hi)):
+        raise fail(f"this {kind} can draw {lo:g} .. {hi:g}, beyond the domain {p.domain()} or a finite number: "
+                   "give bounds = [lo, hi]")
     return dist

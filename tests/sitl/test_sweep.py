@@ -4,6 +4,7 @@ sweep resumes; a row reruns alone with its command; the results read back from P
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -13,7 +14,7 @@ import pytest
 
 from flightstack.mission.wpl import write_waypoints
 from flightstack.params import VehicleParams
-from sitl.sweep import JOURNAL, Journal, fly_row, read_rows, sweep
+from sitl.sweep import JOURNAL, Journal, fly, fly_row, plan_flights, read_rows, sweep
 from sitl.sweep_spec import SpecError, load_spec
 
 SPEC = """\
@@ -178,10 +179,12 @@ def test_a_dask_local_cluster_gives_the_local_pools_rows(spec_file, tmp_path):
     from distributed import LocalCluster
 
     from flightstack.control.registry import warm_up as vehicle_kernels
+    from sitl.compiled_loop import warm_up as flight_kernels
     from sitl.physics import warm_up as plant_kernels
 
     plant_kernels()  # the cluster's workers load the kernels from the cache this fills
     vehicle_kernels()
+    flight_kernels()
     spec = load_spec(spec_file)
     pooled = sweep(spec, tmp_path / "pool", jobs=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -216,3 +219,54 @@ def test_tasks_group_runs_by_design_and_keep_every_worker_busy(spec_file):
     assert max(len(t) for t in tasks) == CHUNK_RUNS
     few = chunks(load_spec(spec_file).runs(), workers=2)  # 8 runs on 2 workers: one run per task
     assert [len(t) for t in few] == [1] * 8
+
+
+def test_a_journal_that_is_not_this_sweeps_is_refused_and_kept(spec_file, tmp_path):
+    spec = load_spec(spec_file)
+    out = tmp_path / "out"
+    full = sweep(spec, out, jobs=1)
+    lines = (out / JOURNAL).read_text().splitlines()
+    (out / JOURNAL).write_text("\n".join([lines[0], "{not json", *lines[1:]]) + "\n")
+    with pytest.raises(SpecError, match=r"runs.jsonl, line 2: not a row of this sweep"):
+        sweep(spec, out, jobs=1, resume=True)
+    # rows of other indices (an edited journal) are left out; the sweep's own are kept
+    (out / JOURNAL).write_text("\n".join([*lines, json.dumps({**json.loads(lines[0]), "index": -1}),
+                                          json.dumps({**json.loads(lines[0]), "index": 99})]) + "\n")
+    assert _same(sweep(spec, out, jobs=1, resume=True), full)
+    # a journal without the spec it was started with is refused
+    (out / "spec.toml").unlink()
+    with pytest.raises(SpecError, match="not the spec it was started with"):
+        sweep(spec, out, jobs=1, resume=True)
+
+
+def test_a_waypoint_file_changed_since_the_start_is_refused_on_resume(spec_file, tmp_path):
+    spec = load_spec(spec_file)
+    out = tmp_path / "out"
+    sweep(spec, out, jobs=1)
+    write_waypoints(tmp_path / "short.waypoints", np.array([[0.0, 0.0, 1.0], [3.0, 0.5, 1.5], [3.0, 2.0, 2.0]]),
+                    frame="local_enu")
+    with pytest.raises(SpecError, match="short.waypoints changed since"):
+        sweep(load_spec(spec_file), out, jobs=1, resume=True)
+
+
+@pytest.mark.parametrize(("parameter", "value"), [
+    ("mass_scale", 1.3), ("inertia_scale", 2.0), ("thrust_scale", 1.05), ("rotor_tau_scale", 4.0),
+    ("wind_mean_n", 0.3), ("gust_std_n", 0.2), ("gust_time_constant_s", 0.1), ("noise_scale", 3.0),
+    ("rate_hz", 500.0), ("delay_compensation", False), ("delay_samples", 2),
+])
+def test_each_parameter_reaches_the_flight(spec_file, parameter, value):
+    """Changing one parameter from its default changes the flight (its RMSE), the rest and the seed kept (the gust's
+    time constant with a gust blowing). ``bias_scale`` is not here: no estimator of the four controllers reads the
+    IMU, so the biases change no flight (docs/running.md says so)."""
+    spec = load_spec(spec_file)
+    base = next(r for r in spec.runs() if r.controller == "successive")
+    fixed = {p: (1.0 if p.endswith("_scale") else 0.0) for p in ("mass_scale", "inertia_scale", "thrust_scale",
+                                                                   "rotor_tau_scale", "wind_mean_n")}
+    values = {**base.values, **fixed, "delay_samples": 1,
+              "gust_std_n": 0.1 if parameter == "gust_time_constant_s" else 0.0}
+    nominal = dataclasses.replace(base, values=values)
+    changed = dataclasses.replace(base, values={**values, parameter: value})
+    trajectory = plan_flights(spec, VehicleParams())[base.flight]
+    a = fly(nominal, trajectory, VehicleParams(), 1.0)
+    b = fly(changed, trajectory, VehicleParams(), 1.0)
+    assert a["rmse_m"] != b["rmse_m"], parameter
