@@ -136,6 +136,10 @@ BAD = [
      "almost none"),
     (("[report]", "delay_compensation = { uniform = [0, 1] }\n[report]"), 16, "parameters.delay_compensation",
      "true or false"),
+    (("seed = 7", "seed = 9223372036854775808"), 1, "seed", "below 2^63"),
+    (("gust_std_n = { lognormal = [0.1, 0.5] }", "gust_std_n = { lognormal = [0.1, 1000.0] }"), 12,
+     "parameters.gust_std_n", "give bounds"),
+    (('["mass_scale", "wind_mean_n"]', '[[1], 2]'), 17, "report.failure_map", "two different"),
 ]
 
 
@@ -175,3 +179,22 @@ def test_docs_running_documents_every_field_and_parameter():
     for p in PARAMETERS:
         default = str(p.default).lower() if p.kind is bool else f"{p.default:g}"
         assert f"| `{p.name}` | {p.unit} | {p.kind.__name__} | {p.domain()} | {default} |" in section, p.name
+
+
+def test_a_grid_too_large_is_refused_before_it_is_built():
+    axis = "{ list = [" + ", ".join(f"{1 + i / 1000:.4f}" for i in range(1000)) + "] }"
+    text = BASE.replace("mass_scale = { uniform = [0.8, 2.0] }", f"mass_scale = {axis}\ninertia_scale = {axis}")
+    with pytest.raises(SpecError, match="makes 24000000 runs, more than 1000000"):
+        parse_spec(text, "my.toml")
+
+
+def test_files_of_one_name_in_two_folders_are_two_conditions(tmp_path):
+    from flightstack.mission.wpl import write_waypoints
+
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        write_waypoints(tmp_path / folder / "path.waypoints", np.array([[0, 0, 1.0], [1, 0, 1.0 + len(folder)]]),
+                        frame="local_enu")
+    text = BASE.replace('waypoints = ["linear63"]', 'waypoints = ["a/path.waypoints", "b/path.waypoints"]')
+    spec = parse_spec(text, str(tmp_path / "spec.toml"))
+    assert len({r.condition for r in spec.runs()}) == 2 * 4
