@@ -86,6 +86,32 @@ class RunResult:
         }
 
 
+def check_delay(delay_samples: int) -> None:
+    if not (isinstance(delay_samples, int) and delay_samples >= 0):
+        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+
+
+def vehicle_following(controller: str, trajectory: Trajectory, model: VehicleParams, *, rate_hz: float,
+                      delay_compensation: bool, settle_s: float, weights: dict | None):
+    """(controller, pipeline) of a closed-loop flight: the controller named ``controller`` designed for ``model``
+    at ``rate_hz`` (``weights``: make_controller's keywords), its pipeline following ``trajectory`` and ``settle_s``
+    of hover after it."""
+    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
+    return ctrl, ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation,
+                                           tail_s=settle_s + 1.0)
+
+
+def world_at_start(model: VehicleParams, trajectory: Trajectory, **plant) -> World:
+    """The truth plant and sensors (``World``, ``plant`` its keywords) hovering at the trajectory's first point."""
+    start = trajectory.sample(0.0)
+    return World(model, start.pos, float(start.yaw), **plant)
+
+
+def ticks(trajectory: Trajectory, settle_s: float, period_usec: int) -> int:
+    """How many ticks a flight of ``trajectory`` and ``settle_s`` of hover has."""
+    return math.ceil((trajectory.duration + settle_s) * 1e6 / period_usec) + 1
+
+
 def run_closed_loop(
     controller: str,
     trajectory: Trajectory,
@@ -114,14 +140,12 @@ def run_closed_loop(
 
     ``through_link``: pass every sample and command through the MAVLink HIL messages
     (encoded and decoded, no sockets), as the two-process stack does."""
-    if not (isinstance(delay_samples, int) and delay_samples >= 0):
-        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+    check_delay(delay_samples)
     model = params if params is not None else VehicleParams()
-    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
-    pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
-    start = trajectory.sample(0.0)
-    world = World(model, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
-                  thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
+    _, pipeline = vehicle_following(controller, trajectory, model, rate_hz=rate_hz,
+                                    delay_compensation=delay_compensation, settle_s=settle_s, weights=weights)
+    world = world_at_start(model, trajectory, mass_scale=mass_scale, inertia_scale=inertia_scale,
+                           thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
     pending = collections.deque([world.held] * max(delay_samples - 1, 0))
     """the commands to hold over the coming periods after the next one, oldest first (the hover trim until the
     first answers take effect): each tick appends its answer and holds the oldest from the next period on"""
@@ -129,7 +153,7 @@ def run_closed_loop(
     link = WireCodec(model.omega_max_rad_s, world.noise) if through_link else None
 
     period_us = pipeline.period_usec
-    n = math.ceil((trajectory.duration + settle_s) * 1e6 / period_us) + 1
+    n = ticks(trajectory, settle_s, period_us)
     t = np.zeros(n)
     pos, ref, rotor, rcmd, quat = (np.full((n, k), np.nan) for k in (3, 3, 4, 4, 4))
     tilt, sat, step_us = np.zeros(n), np.zeros(n, bool), np.zeros(n)

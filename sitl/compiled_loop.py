@@ -2,7 +2,7 @@
 
 ``fly_compiled`` flies the flight ``run_closed_loop`` flies with the same arguments, with the same result, in one
 ``@njit`` call (``_fly``) instead of a Python loop around the kernels: ``benchmarks/batched.py`` measured that
-81-90 % of that loop's tick is Python glue. What is set up once stays in Python and is today's code: the
+83-91 % of that loop's tick is Python glue. What is set up once stays in Python and is today's code: the
 controller (``registry.make_controller``, its gains read from it), the pipeline and its reference table, the
 ``World`` (truth plant, wind, sensor biases). The loop then calls the existing kernels (``flightstack.compiled``,
 ``sitl.physics``) on flat arrays; only the LQG's steady Kalman filter, numpy today (``estimation/hover_kalman.py``,
@@ -76,7 +76,6 @@ from flightstack.compiled import (
 )
 from flightstack.control.base import Controller
 from flightstack.control.pipeline import ControlPipeline
-from flightstack.control.registry import make_controller
 from flightstack.estimation.direct import DirectEstimator
 from flightstack.estimation.hover_kalman import KalmanEstimator
 from flightstack.estimation.noise import SensorNoise
@@ -84,7 +83,7 @@ from flightstack.model.attitude import singular
 from flightstack.params import VehicleParams
 from flightstack.trajectory.base import Trajectory
 from sitl import layout, physics
-from sitl.batch import LOST_ERROR_M, RunResult
+from sitl.batch import LOST_ERROR_M, RunResult, check_delay, ticks, vehicle_following, world_at_start
 from sitl.environment import Environment
 from sitl.layout import AUX_ON_GROUND, AUX_SIZE, CONST_SIZE, STATE_SIZE
 from sitl.physics import OK, SAMPLE_SIZE, advance, sample_sensors
@@ -656,10 +655,10 @@ def design_flight(controller: str, trajectory: Trajectory, params: VehicleParams
     hover; ValueError for an option the compiled loop does not fly (the LQG's time-varying filter, feedback
     linearization's ``mass_tau_s`` and ``plant_mass_kg``)."""
     model = params if params is not None else VehicleParams()
-    ctrl = make_controller(controller, model, rate_hz, **(weights or {}))
-    pipeline = ControlPipeline.following(ctrl, trajectory, delay_compensation=delay_compensation, tail_s=settle_s + 1.0)
+    ctrl, pipeline = vehicle_following(controller, trajectory, model, rate_hz=rate_hz,
+                                       delay_compensation=delay_compensation, settle_s=settle_s, weights=weights)
     law = _law_code(ctrl, pipeline)
-    n = math.ceil((trajectory.duration + settle_s) * 1e6 / pipeline.period_usec) + 1
+    n = ticks(trajectory, settle_s, pipeline.period_usec)
     refs, ref_index = _references(pipeline, n)
     return FlightDesign(ctrl, pipeline, law, trajectory, model, bool(delay_compensation), n, refs, ref_index)
 
@@ -669,12 +668,11 @@ def fly_designed(design: FlightDesign, *, mass_scale: float = 1.0, inertia_scale
                  noise: SensorNoise | None = None, delay_samples: int = 1,
                  seed: int | np.random.SeedSequence = 0) -> RunResult:
     """Fly ``design`` against the truth plant these arguments make (``World``'s), as ``fly_compiled`` does."""
-    if not (isinstance(delay_samples, int) and delay_samples >= 0):
-        raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
+    check_delay(delay_samples)
     ctrl, pipeline, n, refs, ref_index = design.ctrl, design.pipeline, design.n_ticks, design.refs, design.ref_index
-    start = design.trajectory.sample(0.0)
-    world = World(design.params, start.pos, float(start.yaw), mass_scale=mass_scale, inertia_scale=inertia_scale,
-                  thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise, seed=seed)
+    world = world_at_start(design.params, design.trajectory, mass_scale=mass_scale, inertia_scale=inertia_scale,
+                           thrust_scale=thrust_scale, rotor_time_scale=rotor_time_scale, env=env, noise=noise,
+                           seed=seed)
     period_us = pipeline.period_usec
     vec, mats = _parameters(ctrl, pipeline, world, period_us)
     sensors = world.sensors

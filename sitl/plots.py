@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -9,6 +11,16 @@ import matplotlib.pyplot as plt
 
 from sitl.batch import RunResult
 from sitl.openloop import OpenLoopResult
+
+
+def png_bytes(fig, dpi: int = 90) -> bytes:
+    """``fig`` as PNG bytes, the figure closed (reports embed them and write them beside themselves)."""
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
 
 
 def _path_axes(fig, where: tuple, ref_pos, pos, label: str):

@@ -26,7 +26,6 @@ import argparse
 import base64
 import contextlib
 import dataclasses
-import io
 import math
 import os
 import sys
@@ -511,13 +510,12 @@ def _figures(results: Results) -> dict[str, bytes]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sitl.plots import png_bytes
+
     figs: dict[str, bytes] = {}
 
     def save(name, fig):
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=90)
-        plt.close(fig)
-        figs[name] = buf.getvalue()
+        figs[name] = png_bytes(fig)
 
     def traces(runs):
         return [(run, results.get(run)) for run in runs if results.get(run) is not None]

@@ -79,9 +79,9 @@ def design_key(run: SweepRun) -> tuple:
 
 def fly(run: SweepRun, trajectory, params: VehicleParams, settle_s: float, designs: dict | None = None) -> dict:
     """Fly ``run`` on its planned ``trajectory``: its figures (``RESULT_KEYS``). The flight is
-    ``run_closed_loop``'s, flown by the compiled loop (``sitl/compiled_loop.py``: the same flight bit for bit, about
-    six times faster); ``designs`` (``design_key`` -> ``FlightDesign``) keeps the controller designs of earlier runs
-    of the same task, so that each is designed once."""
+    ``run_closed_loop``'s, flown by the compiled loop (``sitl/compiled_loop.py``: the same flight bit for bit, six
+    to eleven times faster per core); ``designs`` (``design_key`` -> ``FlightDesign``) keeps the controller designs
+    of earlier runs of the same task, so that each is designed once."""
     from flightstack.estimation.noise import SensorNoise
     from sitl.compiled_loop import design_flight, fly_designed
     from sitl.environment import Environment

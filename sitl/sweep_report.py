@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from flightstack.atomic_file import write_atomically
+from sitl.plots import png_bytes
 from sitl.sweep_spec import PARAMETERS
 
 Row = Mapping[str, Any]
@@ -131,17 +132,6 @@ def _panels(rows: Sequence[Row]) -> list[tuple[str, list[Row]]]:
     return [(conditions[0] if conditions else "no runs", list(rows))]
 
 
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    try:
-        fig.savefig(buf, format="png", dpi=90)
-    finally:
-        plt.close(fig)
-    return buf.getvalue()
-
-
 def _boxplot(rows: Sequence[Row]) -> bytes:
     """RMSE [mm] of the completed runs, a box per controller, a panel per condition (:func:`_panels`)."""
     import matplotlib.pyplot as plt
@@ -157,7 +147,7 @@ def _boxplot(rows: Sequence[Row]) -> bytes:
         axes[0, 0].set_yscale("log")
     axes[0, 0].set_ylabel("RMSE [mm] (completed runs)")
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _box_panel(ax, rows: Sequence[Row], controllers: list[str]) -> None:
@@ -222,7 +212,7 @@ def _failure_map(rows: Sequence[Row], x_name: str, y_name: str) -> bytes:
         fig.colorbar(ScalarMappable(norm=Normalize(0.0, 1.0), cmap="Reds"), ax=axes, alpha=0.4, shrink=0.9,
                      label=f"failure rate per bin ({MAP_BINS}x{MAP_BINS} bins)")
     fig.suptitle("Every run over two parameters: dots completed, red crosses failed", fontsize=10)
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def _map_panel(ax, rows: Sequence[Row], x_name: str, y_name: str, norm) -> bool:
@@ -286,7 +276,7 @@ def _failure_bars(rows: Sequence[Row]) -> bytes:
     else:
         ax.text(0.5, 0.5, "no runs", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
-    return _png(fig)
+    return png_bytes(fig)
 
 
 def figures(rows: Sequence[Row], map_axes: tuple[str, str] | None) -> dict[str, bytes]:

@@ -156,15 +156,6 @@ class Distribution:
         lo, hi = self._normal_bounds()
         return float(ndtr((hi - mu) / sigma) - ndtr((lo - mu) / sigma))
 
-    def describe(self, unit: str) -> str:
-        u = "" if unit == "-" else f" {unit}"
-        if self.kind == "fixed":
-            return f"{_fmt(self.args[0])}{u}"
-        if self.kind == "list":
-            return "each of " + ", ".join(_fmt(v) for v in self.args) + u
-        text = f"{self.kind}({', '.join(_fmt(v) for v in self.args)}){u}"
-        return text + (f" in [{_fmt(self.bounds[0])}, {_fmt(self.bounds[1])}]" if self.bounds else "")
-
 
 def _fmt(v) -> str:
     return str(v).lower() if isinstance(v, bool) else f"{v:g}"
